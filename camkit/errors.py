@@ -1,0 +1,58 @@
+"""One error family for everything a user must fix.
+
+Every error camkit raises on purpose is a :class:`CamkitError`; its ``str`` is one line
+that names the file, the key and what is wrong, so the command line can print it as is.
+The ``exit_code`` is the process exit status the CLI uses (documented in the README).
+"""
+from __future__ import annotations
+
+__all__ = ["CamkitError", "InputError", "InfeasibleError", "MotionError"]
+
+
+class CamkitError(Exception):
+    """Base class of camkit's deliberate errors."""
+
+    exit_code = 1
+
+
+class InputError(CamkitError, ValueError):
+    """A file, key or argument given by the user is wrong.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong and what is allowed.
+    source : str, optional
+        The file (or ``"argument"``) the bad value came from.
+    key : str, optional
+        The key path inside the file, e.g. ``operation.radius``.
+    line : int, optional
+        1-based line number (YAML inputs).
+    """
+
+    exit_code = 2
+
+    def __init__(self, message: str, source: str | None = None, key: str | None = None,
+                 line: int | None = None):
+        self.message = message
+        self.source = source
+        self.key = key
+        self.line = line
+        where = []
+        if source:
+            where.append(str(source) + (f":{line}" if line else ""))
+        if key:
+            where.append(f"key '{key}'")
+        super().__init__((": ".join([", ".join(where), message]) if where else message))
+
+
+class InfeasibleError(CamkitError):
+    """The geometry cannot be machined safely (no gouge-free, collision-free posture)."""
+
+    exit_code = 3
+
+
+class MotionError(CamkitError):
+    """A rational motion is degenerate (e.g. its weight |q(t)|^2 comes near zero)."""
+
+    exit_code = 3
