@@ -1,0 +1,3 @@
+type: bezier
+degree: [1, 1
+control_points: x
