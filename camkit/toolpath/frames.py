@@ -1,0 +1,164 @@
+"""Pass curves, local frames at CC points and the cutter frame of Eq. (10).
+
+Local frame (paper Fig. 3, FORMATS.md section 1): ``X_L`` the unit tangent of the
+cutting direction, ``Z_L`` the unit surface normal on the tool side,
+``Y_L = Z_L x X_L``. The cutter frame is the local frame rotated by the lead ``lambda``
+about ``Y_L``, then by the tilt ``omega`` about ``Z_L``, then translated by ``-r`` along
+``X_L`` (Eq. 10)::
+
+    q^ = q^_trLG . q^_r(lambda) . q^_r(omega) . q^_t(-r)
+
+so that the CC point is the cutter-frame rim point ``(r, 0, 0)`` and, for ``omega = 0``,
+the tool axis is ``sin(lambda) X_L + cos(lambda) Z_L``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from camkit.geometry import dualquat as dqm
+
+__all__ = ["PassCurve", "tool_side_sign", "local_frames", "cutter_poses", "TOOL_SIDES"]
+
+TOOL_SIDES = ("auto", "+normal", "-normal")
+
+#: Samples per direction of the grid that decides ``tool_side: auto``.
+AUTO_SIDE_GRID = 21
+
+
+def tool_side_sign(surface, tool_side="auto"):
+    """``+1`` if the tool is on the side of ``Su x Sv``, ``-1`` if on the other side.
+
+    ``auto``: the side the normals face when turned toward ``+Z`` on average
+    (FORMATS.md section 4), taken over a ``AUTO_SIDE_GRID`` square grid of the domain.
+    """
+    if tool_side == "+normal":
+        return 1.0
+    if tool_side == "-normal":
+        return -1.0
+    (u0, u1), (v0, v1) = surface.domain
+    u, v = np.meshgrid(np.linspace(u0, u1, AUTO_SIDE_GRID), np.linspace(v0, v1, AUTO_SIDE_GRID),
+                       indexing="ij")
+    return 1.0 if np.mean(surface.normal(u, v)[..., 2]) >= 0 else -1.0
+
+
+@dataclass(frozen=True, eq=False)
+class PassCurve:
+    """The iso-parametric pass ``S(at, w)`` (direction ``v``) or ``S(w, at)`` (direction ``u``).
+
+    ``w`` is the running parameter; the cutting direction is increasing ``w``.
+    """
+
+    surface: object
+    direction: str
+    at: float
+    side: float
+
+    @property
+    def domain(self) -> tuple[float, float]:
+        (u0, u1), (v0, v1) = self.surface.domain
+        return (v0, v1) if self.direction == "v" else (u0, u1)
+
+    def uv(self, w):
+        """Surface parameters ``(..., 2)`` of running parameters ``w (...)``."""
+        w = np.asarray(w, dtype=float)
+        fixed = np.full_like(w, self.at)
+        return np.stack([fixed, w] if self.direction == "v" else [w, fixed], axis=-1)
+
+    def derivatives(self, w, order=2):
+        """Point, first and second derivative along ``w`` and the tool-side unit normal.
+
+        Returns
+        -------
+        point, dw, dww, normal : (..., 3) ndarray
+        """
+        uv = self.uv(w)
+        d = self.surface.derivatives(uv[..., 0], uv[..., 1], order=order)
+        if self.direction == "v":
+            dw, dww = d.sv, d.svv
+        else:
+            dw, dww = d.su, d.suu
+        normal = self.side * self.surface.normal(uv[..., 0], uv[..., 1])
+        return d.point, dw, dww, normal
+
+    def points(self, w):
+        uv = self.uv(w)
+        return self.surface.evaluate(uv[..., 0], uv[..., 1])
+
+    def feed_curvature(self, w):
+        """Normal curvature along the feed, signed toward the tool side: ``(...)``.
+
+        ``kappa_n = (S_ww . n) / |S_w|^2``, positive where the surface is concave as seen
+        from the tool (it bends toward the cutter).
+        """
+        _, dw, dww, n = self.derivatives(w)
+        return np.sum(dww * n, axis=-1) / np.sum(dw * dw, axis=-1)
+
+    def closest_parameter(self, points, w_seed):
+        """Running parameter of the curve point nearest each of ``points (n, 3)``.
+
+        Newton on ``f(w) = (C(w) - p) . C'(w)`` from the seeds ``w_seed (n,)``, clamped to
+        the domain; ``NEWTON_STEPS`` iterations are plenty from a seed on the same span.
+        """
+        w = np.clip(np.asarray(w_seed, dtype=float), *self.domain)
+        p = np.asarray(points, dtype=float)
+        for _ in range(NEWTON_STEPS):
+            c, dw, dww, _ = self.derivatives(w)
+            f = np.sum((c - p) * dw, axis=-1)
+            df = np.sum(dw * dw, axis=-1) + np.sum((c - p) * dww, axis=-1)
+            step = np.where(df > 0, f / np.where(df > 0, df, 1.0), 0.0)
+            w = np.clip(w - step, *self.domain)
+        return w
+
+
+#: Newton iterations of :meth:`PassCurve.closest_parameter`.
+NEWTON_STEPS = 12
+
+
+def local_frames(curve: PassCurve, w):
+    """Local frames at the CC points ``C(w)``.
+
+    Returns
+    -------
+    origin : (..., 3) ndarray
+        The CC points.
+    rotation : (..., 3, 3) ndarray
+        Columns ``X_L, Y_L, Z_L``.
+    """
+    point, dw, _, n = curve.derivatives(w, order=1)
+    x = dw - np.sum(dw * n, axis=-1, keepdims=True) * n
+    x = x / np.linalg.norm(x, axis=-1, keepdims=True)
+    y = np.cross(n, x)
+    return point, np.stack([x, y, n], axis=-1)
+
+
+def cutter_poses(origin, rotation, lead_deg, tilt_deg, radius):
+    """Cutter poses of Eq. (10) as unit dual quaternions.
+
+    Parameters
+    ----------
+    origin : (..., 3) array_like
+        CC points.
+    rotation : (..., 3, 3) array_like
+        Local frames (columns ``X_L, Y_L, Z_L``).
+    lead_deg, tilt_deg : (...) array_like
+        ``lambda`` about ``Y_L`` and ``omega`` about ``Z_L``, degrees.
+    radius : float
+        Cutter radius ``r``.
+
+    Returns
+    -------
+    (..., 8) ndarray
+        ``q^_trLG . q^_r(lambda) . q^_r(omega) . q^_t(-r)``.
+    """
+    origin = np.asarray(origin, dtype=float)
+    shape = np.broadcast_shapes(origin.shape[:-1], np.shape(lead_deg), np.shape(tilt_deg))
+    q_lg = dqm.dq_from_rotation_translation(dqm.quat_from_matrix(rotation), origin)
+    lam = np.deg2rad(np.broadcast_to(lead_deg, shape))
+    om = np.deg2rad(np.broadcast_to(tilt_deg, shape))
+    zeros = np.zeros(shape + (3,))
+    q_lam = dqm.dq_from_rotation_translation(dqm.quat_from_axis_angle([0.0, 1.0, 0.0], lam), zeros)
+    q_om = dqm.dq_from_rotation_translation(dqm.quat_from_axis_angle([0.0, 0.0, 1.0], om), zeros)
+    q_tr = dqm.dq_from_rotation_translation(np.array([0.0, 0.0, 0.0, 1.0]), [-radius, 0.0, 0.0])
+    return dqm.dq_normalize(dqm.dq_mul(dqm.dq_mul(dqm.dq_mul(q_lg, q_lam), q_om), q_tr))

@@ -1,0 +1,83 @@
+"""Exact signed distance to the designed (NURBS) surface: the narrow phase of every check.
+
+The sign is taken against the tool-side normal: positive on the tool side (air),
+negative inside the material. A point whose foot point lies on the patch boundary and
+that is off to the side of it (not along the normal) is beyond the designed surface and
+cannot gouge it: its distance is reported as ``+inf``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["SurfaceDistance", "SEED_GRID"]
+
+#: Samples per direction of the seed grid of the projections (cKDTree over them).
+SEED_GRID = 96
+#: A foot point counts as beyond the edge when the offset's tangential part exceeds
+#: this fraction of its length (it is not along the normal).
+EDGE_TANGENTIAL_FRACTION = 1e-3
+#: Parameter slack (fraction of the domain) within which a foot point is on the boundary.
+EDGE_PARAM_FRACTION = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class SurfaceDistance:
+    """Signed distance of points to ``surface`` with cached projection seeds.
+
+    Attributes
+    ----------
+    surface : Surface
+    side : float
+        ``+1`` / ``-1``: the tool side as a multiple of ``Su x Sv``.
+    """
+
+    surface: object
+    side: float
+    _tree: object = field(init=False, repr=False)
+    _seed_uv: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self):
+        from scipy.spatial import cKDTree
+
+        (u0, u1), (v0, v1) = self.surface.domain
+        su = np.linspace(u0, u1, SEED_GRID)
+        sv = np.linspace(v0, v1, SEED_GRID)
+        pts = self.surface.evaluate_grid(su, sv, order=0).point.reshape(-1, 3)
+        uu, vv = np.meshgrid(su, sv, indexing="ij")
+        object.__setattr__(self, "_tree", cKDTree(pts))
+        object.__setattr__(self, "_seed_uv", np.stack([uu.ravel(), vv.ravel()], axis=1))
+
+    def __call__(self, points):
+        """Signed distances and foot parameters.
+
+        Parameters
+        ----------
+        points : (n, 3) array_like
+            Workpiece coordinates.
+
+        Returns
+        -------
+        sd : (n,) ndarray
+            Signed distance along the tool-side normal of the foot point (``+inf`` beyond
+            the patch edge).
+        uv : (n, 2) ndarray
+            Foot-point parameters.
+        """
+        p = np.asarray(points, dtype=float).reshape(-1, 3)
+        _, k = self._tree.query(p, workers=-1)
+        proj = self.surface.project(p, uv_seed=self._seed_uv[k])
+        uv = proj.uv
+        normal = self.side * self.surface.normal(uv[:, 0], uv[:, 1])
+        offset = p - proj.point
+        along = np.sum(offset * normal, axis=1)
+        (u0, u1), (v0, v1) = self.surface.domain
+        eu = EDGE_PARAM_FRACTION * (u1 - u0)
+        ev = EDGE_PARAM_FRACTION * (v1 - v0)
+        on_edge = ((uv[:, 0] <= u0 + eu) | (uv[:, 0] >= u1 - eu)
+                   | (uv[:, 1] <= v0 + ev) | (uv[:, 1] >= v1 - ev))
+        tangential = np.linalg.norm(offset - along[:, None] * normal, axis=1)
+        beyond = on_edge & (tangential > EDGE_TANGENTIAL_FRACTION * np.linalg.norm(offset, axis=1))
+        sd = np.where(beyond, np.inf, along)
+        return sd, uv

@@ -1,0 +1,128 @@
+"""Gouge, fitness and collision of cutter poses: the exact narrow phase (paper 4.1.2, 4.3.1).
+
+For each pose the cutter is stood for by circles (paper Figs. 5a, 6a): the bottom face
+as the rim plus concentric rings, the cylindrical side as circles up the shank. Each
+sample point's signed distance to the designed NURBS surface gives
+
+* ``gouge``: the deepest point of the bottom face below the surface (types I and II of
+  the swept bottom: the face and its boundary circle), ``max(0, -min sd)``;
+* ``deviation``: the gap between the bottom circle and the surface, ``min sd`` over the
+  rim, the instantaneous surface error left by the type-II swept surface (the paper's
+  "minimal distance between the cutter bottom circle and designed surface");
+* ``collision``: the deepest point of the cylindrical side inside the material.
+
+Distances are measured along the surface normal; a point beyond the patch edge does not
+count (it cannot cut the designed surface).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["PoseChecks", "InterferenceChecker", "RIM_POINTS", "RINGS", "SIDE_AROUND", "SIDE_LEVELS"]
+
+#: Sample points on the rim of the bottom face.
+RIM_POINTS = 48
+#: Circles standing for the bottom face, the rim included.
+RINGS = 3
+#: Points around each circle of the cylindrical side, and circles up the side.
+SIDE_AROUND = 24
+SIDE_LEVELS = 8
+
+
+@dataclass(frozen=True, eq=False)
+class PoseChecks:
+    """What the exact checks measured at ``n`` poses (lengths in model units).
+
+    Attributes
+    ----------
+    gouge : (n,) ndarray
+        Depth of the deepest bottom-face point below the design surface (>= 0).
+    gouge_uv : (n, 2) ndarray
+        Surface parameters at the deepest bottom-face point.
+    deviation : (n,) ndarray
+        Smallest signed distance of the rim to the surface (the gap; negative when the
+        rim gouges; ``inf`` when the whole rim is beyond the patch).
+    deviation_uv : (n, 2) ndarray
+        Foot parameters of the rim point nearest the surface.
+    collision : (n,) ndarray
+        Depth of the deepest side point inside the material (>= 0).
+    collision_uv : (n, 2) ndarray
+    """
+
+    gouge: np.ndarray
+    gouge_uv: np.ndarray
+    deviation: np.ndarray
+    deviation_uv: np.ndarray
+    collision: np.ndarray
+    collision_uv: np.ndarray
+
+    @staticmethod
+    def concatenate(parts):
+        return PoseChecks(*(np.concatenate([getattr(p, f) for p in parts]) for f in
+                            ("gouge", "gouge_uv", "deviation", "deviation_uv", "collision",
+                             "collision_uv")))
+
+    def take(self, index):
+        return PoseChecks(self.gouge[index], self.gouge_uv[index], self.deviation[index],
+                          self.deviation_uv[index], self.collision[index], self.collision_uv[index])
+
+
+@dataclass(frozen=True, eq=False)
+class InterferenceChecker:
+    """Exact per-pose checks of a flat-end cutter against one surface.
+
+    Parameters
+    ----------
+    distance : SurfaceDistance
+    cutter : FlatEndCutter
+    """
+
+    distance: object
+    cutter: object
+
+    @property
+    def side_z_min(self) -> float:
+        """Height of the lowest side circle; the rim below it is a bottom point."""
+        return self.cutter.length / SIDE_LEVELS ** 2
+
+    def check(self, matrices, side_mask=None):
+        """Run the checks at poses given as cutter-to-workpiece matrices ``(n, 4, 4)``.
+
+        Parameters
+        ----------
+        matrices : (n, 4, 4) array_like
+        side_mask : (n,) bool array_like, optional
+            Poses whose side is measured; elsewhere ``collision`` is 0 because the caller
+            has proved the side clear (FCL broad phase). Default: all.
+        """
+        m = np.asarray(matrices, dtype=float).reshape(-1, 4, 4)
+        n = len(m)
+        c = self.cutter
+        bottom = c.bottom_points(RIM_POINTS, RINGS)
+        nb = len(bottom)
+        sd_b, uv_b = self._distances(m, bottom)
+        rows = np.arange(n)
+        j = np.argmin(sd_b, axis=1)
+        gouge, gouge_uv = np.maximum(0.0, -sd_b[rows, j]), uv_b[rows, j]
+        rim = sd_b[:, :RIM_POINTS]
+        j = np.argmin(rim, axis=1)
+        deviation, deviation_uv = rim[rows, j], uv_b[rows, j]
+        collision = np.zeros(n)
+        collision_uv = np.full((n, 2), np.nan)
+        mask = np.ones(n, bool) if side_mask is None else np.asarray(side_mask, bool)
+        if mask.any():
+            side = c.side_points(SIDE_AROUND, SIDE_LEVELS)
+            sd_s, uv_s = self._distances(m[mask], side)
+            k = np.argmin(sd_s, axis=1)
+            r = np.arange(len(k))
+            collision[mask] = np.maximum(0.0, -sd_s[r, k])
+            collision_uv[mask] = uv_s[r, k]
+        return PoseChecks(gouge, gouge_uv, deviation, deviation_uv, collision, collision_uv)
+
+    def _distances(self, matrices, local):
+        world = np.einsum("nij,pj->npi", matrices[:, :3, :3], local) + matrices[:, None, :3, 3]
+        n, k = world.shape[:2]
+        sd, uv = self.distance(world.reshape(-1, 3))
+        return sd.reshape(n, k), uv.reshape(n, k, 2)
