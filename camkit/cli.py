@@ -1,0 +1,168 @@
+"""The ``camkit`` command line.
+
+::
+
+    camkit --version
+    camkit run PIPELINE.yaml [--out DIR] [--quiet]
+
+Exit status
+-----------
+0   success
+2   invalid input (a file, key or argument; :class:`camkit.errors.InputError`),
+    also for command-line usage errors
+3   the part cannot be machined safely / degenerate motion
+    (:class:`~camkit.errors.InfeasibleError`, :class:`~camkit.errors.MotionError`)
+4   internal error (a bug): the traceback goes to ``camkit-error.log`` in the output
+    directory if it is known, else in the system temporary directory
+130 interrupted (Ctrl-C)
+
+Every error is one line on stderr. This module imports nothing heavy at the top so
+that ``camkit --help`` stays instant; numpy and the pipeline load inside ``run``.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import traceback
+from pathlib import Path
+
+from camkit import __version__
+from camkit.errors import CamkitError
+
+__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_INTERNAL", "EXIT_INTERRUPTED",
+           "ERROR_LOG_NAME"]
+
+EXIT_OK = 0
+EXIT_INTERNAL = 4
+EXIT_INTERRUPTED = 130
+ERROR_LOG_NAME = "camkit-error.log"
+PROG = "camkit"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (exposed for documentation tools and tests)."""
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description="5-axis finishing tool paths for a flat-end cutter as exact rational "
+                    "Bezier motions, verified gouge- and collision-free.",
+        epilog="exit status: 0 ok, 2 invalid input, 3 not machinable, 4 internal error, "
+               "130 interrupted")
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    run = sub.add_parser("run", help="run a pipeline file",
+                         description="Run a pipeline YAML file and write toolpath.apt, "
+                                     "motion.json and summary.json into its output "
+                                     "directory (replaced atomically, file by file).")
+    run.add_argument("pipeline", metavar="PIPELINE.yaml", help="the pipeline file")
+    run.add_argument("--out", metavar="DIR", default=None,
+                     help="output directory (overrides output.dir of the pipeline; "
+                          "relative to the current directory)")
+    run.add_argument("--quiet", action="store_true",
+                     help="no progress output and no summary line (errors still go to "
+                          "stderr)")
+    return parser
+
+
+class _State:
+    """What the error handler may need to know about the run so far."""
+
+    out_dir: Path | None = None
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _summary_line(name: str, result) -> str:
+    summary = getattr(result, "summary", None) or {}
+    passes = summary.get("passes", []) or []
+    n_cl = sum(int(p.get("n_cl", 0) or 0) for p in passes)
+
+    def worst(key):
+        vals = [p.get(key) for p in passes if isinstance(p.get(key), (int, float))]
+        return max(vals) if vals else None
+
+    parts = [f"{len(passes)} pass{'es' if len(passes) != 1 else ''}", f"{n_cl} CL points"]
+    for key, label in (("max_deviation", "max deviation"), ("max_gouge", "max gouge")):
+        v = worst(key)
+        if v is not None:
+            parts.append(f"{label} {v:.3g}")
+    collisions = sum(int(p.get("collisions", 0) or 0) for p in passes)
+    parts.append(f"{collisions} collision{'s' if collisions != 1 else ''}")
+    total = (summary.get("timings_s") or {}).get("total")
+    out = getattr(result, "out_dir", None)
+    tail = f" -> {out}" if out is not None else ""
+    if isinstance(total, (int, float)):
+        tail += f" ({total:.2f} s)"
+    return f"{PROG}: {name}: " + ", ".join(parts) + tail
+
+
+def _cmd_run(args, state: _State) -> int:
+    from camkit.io.pipeline_config import load_pipeline
+
+    config = load_pipeline(args.pipeline, out_dir=args.out)  # fast, early validation
+    state.out_dir = config.output.dir
+    from camkit.pipeline import run
+
+    result = run(args.pipeline, out_dir=args.out, progress=not args.quiet)
+    state.out_dir = Path(getattr(result, "out_dir", None) or state.out_dir)
+    if not args.quiet:
+        print(_summary_line(config.name, result), flush=True)
+    return EXIT_OK
+
+
+def _write_log(state: _State, text: str) -> Path | None:
+    candidates = []
+    if state.out_dir is not None:
+        candidates.append(Path(state.out_dir))
+    candidates.append(Path(tempfile.gettempdir()))
+    for directory in candidates:
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+            path = directory / ERROR_LOG_NAME
+            path.write_text(text, encoding="utf-8")
+            return path
+        except OSError:
+            continue
+    return None
+
+
+def _eprint(text: str) -> None:
+    try:
+        print(text, file=sys.stderr, flush=True)
+    except (OSError, ValueError):
+        pass
+
+
+def main(argv=None) -> int:
+    """Run the command line; return the exit status (never raises SystemExit).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments without the program name (default: ``sys.argv[1:]``).
+    """
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # --help, --version, usage errors
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    state = _State()
+    try:
+        if args.command == "run":
+            return _cmd_run(args, state)
+        parser.error(f"unknown command {args.command!r}")  # pragma: no cover
+    except CamkitError as e:
+        _eprint(f"{PROG}: error: {_one_line(e)}")
+        return int(e.exit_code)
+    except KeyboardInterrupt:
+        _eprint(f"{PROG}: interrupted")
+        return EXIT_INTERRUPTED
+    except Exception as e:  # noqa: BLE001 - the last line of defence
+        log = _write_log(state, f"{PROG} {__version__}\nargv: {sys.argv if argv is None else argv}"
+                                f"\n\n{traceback.format_exc()}")
+        where = f" (traceback in {log})" if log else ""
+        _eprint(f"{PROG}: internal error: {type(e).__name__}: {_one_line(e)}{where}")
+        return EXIT_INTERNAL
+    return EXIT_OK  # pragma: no cover

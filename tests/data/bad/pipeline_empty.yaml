@@ -1,0 +1,1 @@
+# expect: pipeline_empty.yaml: empty pipeline file
