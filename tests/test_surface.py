@@ -369,3 +369,117 @@ def test_teapot_pole_normals_finite_unit(teapot):
         pc = s.principal_curvatures(u, v)
         assert np.all(np.isfinite(pc.k1)) and np.all(np.isfinite(pc.d1))
     assert n_degenerate > 0      # the data really has poles
+
+
+# --- fast evaluation paths and projection against independent references ---------------
+def _bernstein_ders(n, i, t, k):
+    """k-th derivative of comb(n, i) t^i (1-t)^(n-i), by the product rule (direct sum)."""
+    out = np.zeros_like(t)
+    for a in range(k + 1):          # a derivatives on t^i, k-a on (1-t)^(n-i)
+        if a > i or k - a > n - i:
+            continue
+        fa = np.prod(range(i - a + 1, i + 1))
+        fb = np.prod(range(n - i - (k - a) + 1, n - i + 1)) * (-1) ** (k - a)
+        out += comb(k, a) * fa * fb * t ** (i - a) * (1 - t) ** (n - i - (k - a))
+    return comb(n, i) * out
+
+
+def _quotient(Ah):
+    """Rational derivatives from homogeneous ones (dict (a, b) -> (m, 4))."""
+    w = {k: x[:, 3:] for k, x in Ah.items()}
+    S = Ah[(0, 0)][:, :3] / w[(0, 0)]
+    Su = (Ah[(1, 0)][:, :3] - w[(1, 0)] * S) / w[(0, 0)]
+    Sv = (Ah[(0, 1)][:, :3] - w[(0, 1)] * S) / w[(0, 0)]
+    Suu = (Ah[(2, 0)][:, :3] - 2 * w[(1, 0)] * Su - w[(2, 0)] * S) / w[(0, 0)]
+    Suv = (Ah[(1, 1)][:, :3] - w[(1, 0)] * Sv - w[(0, 1)] * Su - w[(1, 1)] * S) / w[(0, 0)]
+    Svv = (Ah[(0, 2)][:, :3] - 2 * w[(0, 1)] * Sv - w[(0, 2)] * S) / w[(0, 0)]
+    return dict(point=S, su=Su, sv=Sv, suu=Suu, suv=Suv, svv=Svv)
+
+
+COMBOS = {"point": (0, 0), "su": (1, 0), "sv": (0, 1), "suu": (2, 0), "suv": (1, 1),
+          "svv": (0, 2)}
+
+
+@pytest.mark.parametrize("rational", [False, True])
+def test_bezier_fast_path_order2_matches_bernstein_sums(paper, rational):
+    rng = np.random.default_rng(20)
+    s = paper if not rational else make_bezier(paper.control_points,
+                                               rng.uniform(0.4, 2.5, paper.weights.shape))
+    assert s._bezier_nets is not None            # the fast path is taken
+    p, q = s.degree
+    u, v = np.r_[rng.random(300), 0.0, 1.0], np.r_[rng.random(300), 1.0, 0.0]
+    Hh = s._homogeneous
+    Ah = {c: np.zeros((u.size, 4)) for c in COMBOS.values()}
+    for (a, b) in Ah:
+        for i in range(p + 1):
+            for j in range(q + 1):
+                bij = _bernstein_ders(p, i, u, a) * _bernstein_ders(q, j, v, b)
+                Ah[(a, b)] += bij[:, None] * Hh[i, j]
+    ref = _quotient(Ah)
+    d = s.derivatives(u, v, order=2)
+    for k in COMBOS:
+        np.testing.assert_allclose(getattr(d, k), ref[k], atol=1e-11, rtol=1e-12)
+    # more points than one block (SCATTER_CHUNK) and order 0 / 1 agree with order 2
+    uu, vv = rng.random(5000), rng.random(5000)
+    d2 = s.derivatives(uu, vv, order=2)
+    np.testing.assert_allclose(s.evaluate(uu, vv), d2.point, atol=1e-13)
+    np.testing.assert_allclose(s.derivatives(uu, vv, order=1).su, d2.su, atol=1e-12)
+
+
+def test_multispan_nurbs_order2_matches_scipy_bspline():
+    rng = np.random.default_rng(21)
+    s = random_nurbs(rng, 3, 2, 8, 6)
+    assert s._bezier_nets is None                # the generic (gather) path
+    (u0, u1), (v0, v1) = s.domain
+    u = np.r_[rng.uniform(u0, u1, 60), u0, u1]
+    v = np.r_[rng.uniform(v0, v1, 60), v1, v0]
+    Hh = s._homogeneous
+    Ah = {c: np.empty((u.size, 4)) for c in COMBOS.values()}
+    for (a, b) in Ah:
+        for c in range(4):
+            # along v for every u-row (b-th derivative), then along u (a-th derivative)
+            rows = BSpline(s.knots_v, Hh[:, :, c].T, 2)(v, nu=b)        # (m, nu)
+            for k in range(u.size):
+                Ah[(a, b)][k, c] = BSpline(s.knots_u, rows[k], 3)(u[k], nu=a)
+    ref = _quotient(Ah)
+    d = s.derivatives(u, v, order=2)
+    for k in COMBOS:
+        np.testing.assert_allclose(getattr(d, k), ref[k], atol=1e-9, rtol=1e-10)
+
+
+@pytest.mark.parametrize("which", ["paper", "nurbs"])
+def test_project_matches_dense_grid_and_minimize(paper, which):
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(22)
+    s = paper if which == "paper" else random_nurbs(np.random.default_rng(23))
+    (u0, u1), (v0, v1) = s.domain
+    uv = np.c_[rng.uniform(u0, u1, 6), rng.uniform(v0, v1, 6)]
+    P = s.evaluate(uv[:, 0], uv[:, 1]) + rng.uniform(-0.3, 0.3, (6, 1)) * \
+        s.normal(uv[:, 0], uv[:, 1])
+    P = np.r_[P, (s.evaluate(u1, v0) + [1.0, -1.0, 0.5])[None]]        # near a corner, outside
+    gu, gv = np.linspace(u0, u1, 301), np.linspace(v0, v1, 301)
+    G = s.evaluate_grid(gu, gv, order=0).point
+    near = [np.unravel_index(np.argmin(np.linalg.norm(G - X, axis=-1)), G.shape[:2])
+            for X in P]
+    seed = np.array([[gu[a], gv[b]] for a, b in near])
+    pr = s.project(P, uv_seed=seed)
+    for k, X in enumerate(P):
+        a, b = near[k]
+
+        def f(x):
+            r = s.evaluate(x[0], x[1]) - X
+            return 0.5 * r @ r
+
+        def jac(x):
+            d = s.derivatives(x[0], x[1])
+            r = d.point - X
+            return np.array([r @ d.su, r @ d.sv])
+
+        res = minimize(f, [gu[a], gv[b]], jac=jac, method="L-BFGS-B",
+                       bounds=[(u0, u1), (v0, v1)],
+                       options=dict(ftol=1e-16, gtol=1e-13, maxiter=500))
+        ref = np.linalg.norm(s.evaluate(*res.x) - X)
+        assert pr.distance[k] <= ref + 1e-12
+        assert abs(pr.distance[k] - ref) < 1e-9
+        np.testing.assert_allclose(pr.uv[k], res.x, atol=1e-5)

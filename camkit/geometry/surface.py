@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from math import factorial
+from math import comb, factorial
 
 import numpy as np
 
@@ -53,9 +53,12 @@ TESS_MAX_VERTICES = 4_000_000
 TESS_DEGENERATE_AREA_REL = 1e-10
 
 #: Scattered evaluation works on blocks of this many points (cache-sized temporaries).
-SCATTER_CHUNK = 16384
+SCATTER_CHUNK = 2048
 #: evaluate_grid works on blocks of this many u rows.
 GRID_BLOCK_ROWS = 32
+
+#: Binomial coefficients ``_BINOM[n][i]`` for the Bernstein bases.
+_BINOM = [np.array([float(comb(n, i)) for i in range(n + 1)]) for n in range(64)]
 
 # --- projection constants ---------------------------------------------------------------
 #: Seed grid samples per knot span and direction (at least PROJ_MIN_SEEDS overall).
@@ -65,6 +68,14 @@ PROJ_MAX_ITER = 50
 #: Newton stops when the parameter step is below this fraction of the domain width.
 PROJ_STEP_TOL = 1e-15
 PROJ_LINE_SEARCH_HALVINGS = 8
+#: A Newton step below this fraction of the domain width is taken without a line
+#: search and ends the iteration for that point (Newton converges quadratically, so the
+#: next step would be far below the rounding level of f; the line search would only
+#: compare rounding noise).
+PROJ_CONVERGED_STEP = 1e-12
+#: Rounding level of f = |S - P|^2 / 2 in units of ``eps |S - P| (|coords| + |P|)``;
+#: a Newton step whose predicted decrease of f is below it is judged by the gradient.
+PROJ_F_NOISE = 1e3 * np.finfo(float).eps
 
 
 # ----------------------------------------------------------------------------------------
@@ -391,6 +402,11 @@ class Surface:
         d = float(np.linalg.norm(cp.max(axis=0) - cp.min(axis=0)))
         return d if d > 0 else 1.0
 
+    @cached_property
+    def _coord_scale(self) -> float:
+        """Largest absolute control-point coordinate (the size of rounding in S)."""
+        return float(np.abs(self.control_points).max())
+
     def _clamp(self, u, v):
         (u0, u1), (v0, v1) = self.domain
         return np.clip(u, u0, u1), np.clip(v, v0, v1)
@@ -402,26 +418,149 @@ class Surface:
         return np.unique(k[p:len(k) - p])
 
     # --- evaluation ---------------------------------------------------------------------
-    def _scattered(self, u: np.ndarray, v: np.ndarray, order: int) -> SurfaceDerivatives:
-        """Flat (m,) parameters -> derivatives (m, 3): local basis + gather.
+    @cached_property
+    def _bezier_nets(self):
+        """Fast-path data for a single-span (Bezier) patch, or ``None``.
 
-        Processed in chunks of :data:`SCATTER_CHUNK` points so that the temporaries of
-        A2.3 stay in cache (a loop over blocks, not over points).
+        For every derivative combination ``(a, b)`` (``a + b <= 2``) the control net of
+        ``d^(a+b) S_h / du^a dv^b`` as a Bezier patch of degree ``(p-a, q-b)``: forward
+        differences of the homogeneous (rational) or Cartesian (polynomial) net times
+        ``p!/(p-a)! q!/(q-b)!`` and the chain-rule factor of the domain widths. Stored
+        per ``a`` as one matrix ``sum_b (q+1-b) C`` x ``(p+1-a)`` (component-major rows)
+        so that the u contraction of all points is one GEMM per ``a``.
         """
+        p, q = self.degree
+        nu, nv = self.weights.shape
+        ku, kv = self.knots_u, self.knots_v
+        if not (nu == p + 1 and nv == q + 1 and np.all(ku[:p + 1] == ku[0])
+                and np.all(ku[p + 1:] == ku[-1]) and np.all(kv[:q + 1] == kv[0])
+                and np.all(kv[q + 1:] == kv[-1])):
+            return None
+        H = self._homogeneous if self.is_rational else self.control_points
+        C = H.shape[2]
+        (u0, u1), (v0, v1) = self.domain
+        mats = {}
+        for a in range(min(p, 2) + 1):
+            Da = H.copy()
+            for r in range(a):
+                Da = (p - r) * np.diff(Da, axis=0)
+            Da = Da / (u1 - u0) ** a
+            rows, blocks = [], {}
+            for b in range(min(q, 2 - a) + 1):
+                Dab = Da
+                for r in range(b):
+                    Dab = (q - r) * np.diff(Dab, axis=1)
+                Dab = Dab / (v1 - v0) ** b
+                # (p+1-a, q+1-b, C) -> rows (j, c), columns i
+                blocks[b] = (sum(len(x) for x in rows), q + 1 - b)
+                rows.append(Dab.transpose(1, 2, 0).reshape((q + 1 - b) * C, p + 1 - a))
+            mats[a] = (np.ascontiguousarray(np.concatenate(rows, axis=0)), blocks)
+        return mats, C, (u0, u1 - u0), (v0, v1 - v0)
+
+    @cached_property
+    def _local_nets(self):
+        """Generic path: the net as (nu*nv, C) for the gather (C = 4 homogeneous if
+        rational, else 3 Cartesian)."""
+        nu, nv = self.weights.shape
+        H = self._homogeneous if self.is_rational else self.control_points
+        return np.ascontiguousarray(H.reshape(nu * nv, H.shape[2]))
+
+    def _scattered(self, u: np.ndarray, v: np.ndarray, order: int) -> SurfaceDerivatives:
+        """Flat (m,) parameters -> derivatives (m, 3).
+
+        Single-span (Bezier) patches: Bernstein bases of the differenced nets (one GEMM
+        per u-derivative order, then a per-point v contraction); otherwise local basis
+        (A2.3) + one gather of the local control points. Processed in blocks of
+        :data:`SCATTER_CHUNK` points so that the temporaries stay in cache (a loop over
+        blocks, not over points); results are written straight into the outputs.
+        """
+        u = np.asarray(u, dtype=np.float64)
+        v = np.asarray(v, dtype=np.float64)
         m = u.shape[0]
-        if m <= SCATTER_CHUNK:
-            return self._scattered_block(u, v, order)
         names = ("point", "su", "sv", "suu", "suv", "svv")[:1 if order == 0 else
                                                             (3 if order == 1 else 6)]
         out = {k: np.empty((m, 3)) for k in names}
-        for s in range(0, m, SCATTER_CHUNK):
-            d = self._scattered_block(u[s:s + SCATTER_CHUNK], v[s:s + SCATTER_CHUNK], order)
-            for k in names:
-                out[k][s:s + SCATTER_CHUNK] = getattr(d, k)
+        block = self._bezier_block if self._bezier_nets is not None else \
+            self._scattered_block
+        if m <= SCATTER_CHUNK:
+            block(u, v, order, out)
+        else:
+            for s in range(0, m, SCATTER_CHUNK):
+                sl = slice(s, s + SCATTER_CHUNK)
+                block(u[sl], v[sl], order, {k: x[sl] for k, x in out.items()})
         return SurfaceDerivatives(**{k: out.get(k) for k in
                                      ("point", "su", "sv", "suu", "suv", "svv")})
 
-    def _scattered_block(self, u, v, order):
+    @staticmethod
+    def _bernstein(t, n, kmax):
+        """Bernstein bases ``B^(n-k)`` (rows ``i = 0..n-k``, (n-k+1, m)) for k <= kmax."""
+        m = t.shape[0]
+        tp = np.empty((n + 1, m))
+        sp = np.empty((n + 1, m))
+        tp[0] = 1.0
+        sp[0] = 1.0
+        if n >= 1:
+            tp[1] = t
+            np.subtract(1.0, t, out=sp[1])
+        for k in range(2, n + 1):
+            np.multiply(tp[k - 1], t, out=tp[k])
+            np.multiply(sp[k - 1], sp[1], out=sp[k])
+        out = []
+        for k in range(min(kmax, n) + 1):
+            d = n - k
+            c = (_BINOM[d] if d < len(_BINOM) else
+                 np.array([float(comb(d, i)) for i in range(d + 1)]))[:, None]
+            b = tp[:d + 1] * sp[d::-1]
+            b *= c
+            out.append(b)
+        return out
+
+    def _bezier_block(self, u, v, order, out):
+        mats, C, (u0, wu), (v0, wv) = self._bezier_nets
+        p, q = self.degree
+        m = u.shape[0]
+        tu = np.clip((u - u0) / wu, 0.0, 1.0)
+        tv = np.clip((v - v0) / wv, 0.0, 1.0)
+        Bu = self._bernstein(tu, p, order)
+        Bv = self._bernstein(tv, q, order)
+        A = {}
+        for a in range(order + 1):
+            if a not in mats:
+                continue
+            M, blocks = mats[a]
+            T = M @ Bu[a]                                       # (rows, m)
+            for b, (r0, nj) in blocks.items():
+                if a + b > order:
+                    continue
+                Tb = T[r0:r0 + nj * C].reshape(nj, C, m)
+                A[(a, b)] = np.einsum("jcm,jm->cm", Tb, Bv[b])
+        zero = None
+        for a in range(order + 1):
+            for b in range(order + 1 - a):
+                if (a, b) not in A:
+                    if zero is None:
+                        zero = np.zeros((C, m))
+                    A[(a, b)] = zero
+        self._finish(A, order, C, out)
+
+    def _finish(self, A, order, C, out):
+        """Component-major ``A[(a, b)]`` (C, m) -> the (m, 3) outputs (quotient rule
+        when rational)."""
+        if C == 3:
+            keys = {(0, 0): "point", (1, 0): "su", (0, 1): "sv", (2, 0): "suu",
+                    (1, 1): "suv", (0, 2): "svv"}
+            for key, name in keys.items():
+                if name in out:
+                    out[name][...] = A[key].T
+            return
+        if order == 0:
+            np.divide(A[(0, 0)][:3].T, A[(0, 0)][3][:, None], out=out["point"])
+            return
+        _rational_grid(A, order, out)
+
+    def _scattered_block(self, u, v, order, out):
+        """Generic (multi-span) block: A2.3 bases, one gather of the (p+1)(q+1) local
+        control points, contraction with einsum."""
         p, q = self.degree
         nu, nv = self.weights.shape
         u, v = self._clamp(u, v)
@@ -429,23 +568,18 @@ class Surface:
         sv = _find_span(self.knots_v, q, nv, v)
         Nu = _basis_ders(self.knots_u, p, su, u, order)       # (o+1, p+1, m)
         Nv = _basis_ders(self.knots_v, q, sv, v, order)       # (o+1, q+1, m)
-        Hf = self._homogeneous.reshape(nu * nv, 4)
+        Hf = self._local_nets
+        C = Hf.shape[1]
         base = (su - p) * nv + (sv - q)                       # flat index of P_{su-p, sv-q}
-        combos = [(a, b) for a in range(order + 1) for b in range(order + 1 - a)]
-        A = {c: 0.0 for c in combos}
-        # loop over the (p+1)(q+1) local control points (not over evaluation points)
-        for j in range(q + 1):
-            Tu = [0.0] * (order + 1)
-            for i in range(p + 1):
-                G = Hf[base + (i * nv + j)]                   # (m, 4)
-                for a in range(order + 1):
-                    Tu[a] = Tu[a] + Nu[a, i][:, None] * G
-            for (a, b) in combos:
-                A[(a, b)] = A[(a, b)] + Nv[b, j][:, None] * Tu[a]
-        if order == 0:
-            pt = A[(0, 0)]
-            return SurfaceDerivatives(pt[:, :3] / pt[:, 3:4], None, None)
-        return _rational(A, order)
+        off = (np.arange(p + 1)[:, None] * nv + np.arange(q + 1)[None, :]).ravel()
+        G = Hf[off[:, None] + base[None, :]]                  # ((p+1)(q+1), m, C)
+        G = G.reshape(p + 1, q + 1, -1, C)
+        A = {}
+        for a in range(order + 1):
+            T = np.einsum("im,ijmc->jcm", Nu[a], G)            # (q+1, C, m)
+            for b in range(order + 1 - a):
+                A[(a, b)] = np.einsum("jcm,jm->cm", T, Nv[b])
+        self._finish(A, order, C, out)
 
     def _scattered_shaped(self, u, v, order):
         u = np.asarray(u, dtype=np.float64)
@@ -846,64 +980,126 @@ class Surface:
         uv = np.clip(uv, lo, hi)
 
         def fval(uvx, Q):
-            s = self._scattered(uvx[:, 0], uvx[:, 1], 0).point
-            return 0.5 * _dot(s - Q, s - Q)
+            s = self._scattered(uvx[:, 0], uvx[:, 1], 0).point - Q
+            return 0.5 * _dot(s, s)
 
-        active = np.ones(npts, bool)
+        names = ("point", "su", "sv", "suu", "suv", "svv")
+        lim = 0.25 * width
+        # Active points: indices ``idx``, parameters ``x`` and the order-2 derivatives
+        # there (``d``). The order-2 evaluation at the full Newton step is also the
+        # line-search test; it is reused as the next iteration's derivatives for every
+        # point that accepts the full step, so an iteration costs one order-2 evaluation
+        # plus order-0 evaluations for the (few) points that backtrack.
+        idx = np.arange(npts)
+        x = uv.copy()
+        d = self._scattered(x[:, 0], x[:, 1], 2)
+        d = {k: getattr(d, k) for k in names}
         for _ in range(PROJ_MAX_ITER):
-            idx = np.nonzero(active)[0]
             if idx.size == 0:
                 break
-            x = uv[idx]
-            d = self._scattered(x[:, 0], x[:, 1], 2)
-            r = d.point - P[idx]
-            g = np.stack([_dot(r, d.su), _dot(r, d.sv)], axis=1)
-            huu = _dot(d.su, d.su) + _dot(r, d.suu)
-            huv = _dot(d.su, d.sv) + _dot(r, d.suv)
-            hvv = _dot(d.sv, d.sv) + _dot(r, d.svv)
+            Q = P[idx]
+            r = d["point"] - Q
+            su, sv = d["su"], d["sv"]
+            g0, g1 = _dot(r, su), _dot(r, sv)
+            gn_uu, gn_uv, gn_vv = _dot(su, su), _dot(su, sv), _dot(sv, sv)
+            huu = gn_uu + _dot(r, d["suu"])
+            huv = gn_uv + _dot(r, d["suv"])
+            hvv = gn_vv + _dot(r, d["svv"])
             det = huu * hvv - huv * huv
             notpd = (huu <= 0) | (det <= 1e-12 * (huu * hvv + huv * huv))
-            # damped Gauss-Newton where the Hessian is not positive definite
-            gn_uu, gn_uv, gn_vv = (_dot(d.su, d.su), _dot(d.su, d.sv), _dot(d.sv, d.sv))
-            lam = 1e-9 * (gn_uu + gn_vv) + 1e-300
-            huu = np.where(notpd, gn_uu + lam, huu)
-            huv = np.where(notpd, gn_uv, huv)
-            hvv = np.where(notpd, gn_vv + lam, hvv)
-            # active set: frozen coordinates sit on a bound with the gradient pushing out
-            fz_u = ((x[:, 0] <= lo[0]) & (g[:, 0] > 0)) | ((x[:, 0] >= hi[0]) & (g[:, 0] < 0))
-            fz_v = ((x[:, 1] <= lo[1]) & (g[:, 1] > 0)) | ((x[:, 1] >= hi[1]) & (g[:, 1] < 0))
-            det = huu * hvv - huv * huv
+            if notpd.any():
+                # damped Gauss-Newton where the Hessian is not positive definite
+                lam = 1e-9 * (gn_uu + gn_vv) + 1e-300
+                huu = np.where(notpd, gn_uu + lam, huu)
+                huv = np.where(notpd, gn_uv, huv)
+                hvv = np.where(notpd, gn_vv + lam, hvv)
+                det = huu * hvv - huv * huv
             det = np.where(det > 0, det, 1e-300)
-            step = np.stack([-(hvv * g[:, 0] - huv * g[:, 1]) / det,
-                             -(huu * g[:, 1] - huv * g[:, 0]) / det], axis=1)
-            only_v = fz_u & ~fz_v
-            only_u = fz_v & ~fz_u
-            step[only_v] = np.stack([np.zeros(only_v.sum()),
-                                     -g[only_v, 1] / np.maximum(hvv[only_v], 1e-300)], 1)
-            step[only_u] = np.stack([-g[only_u, 0] / np.maximum(huu[only_u], 1e-300),
-                                     np.zeros(only_u.sum())], 1)
-            step[fz_u & fz_v] = 0.0
+            step = np.empty_like(x)
+            step[:, 0] = -(hvv * g0 - huv * g1) / det
+            step[:, 1] = -(huu * g1 - huv * g0) / det
+            # active set: frozen coordinates sit on a bound with the gradient pushing out
+            xu, xv = x[:, 0], x[:, 1]
+            fz_u = ((xu <= lo[0]) & (g0 > 0)) | ((xu >= hi[0]) & (g0 < 0))
+            fz_v = ((xv <= lo[1]) & (g1 > 0)) | ((xv >= hi[1]) & (g1 < 0))
+            if fz_u.any() or fz_v.any():
+                only_v = fz_u & ~fz_v
+                only_u = fz_v & ~fz_u
+                step[only_v, 0] = 0.0
+                step[only_v, 1] = -g1[only_v] / np.maximum(hvv[only_v], 1e-300)
+                step[only_u, 0] = -g0[only_u] / np.maximum(huu[only_u], 1e-300)
+                step[only_u, 1] = 0.0
+                step[fz_u & fz_v] = 0.0
             # limit the step to a quarter of the domain
-            lim = 0.25 * width
-            step = np.clip(step, -lim, lim)
-            f0 = 0.5 * _dot(r, r)
-            t = np.ones(idx.size)
+            np.clip(step, -lim, lim, out=step)
             new = np.clip(x + step, lo, hi)
-            f1 = fval(new, P[idx])
-            for _h in range(PROJ_LINE_SEARCH_HALVINGS):
-                worse = f1 > f0 * (1 + 1e-15) + 1e-300
-                if not worse.any():
+            # converged: the (Newton) step is at the rounding level -> take it and stop
+            # (the line search would only compare rounding noise of f)
+            tiny = (np.abs(new - x) / width).max(axis=1) <= PROJ_CONVERGED_STEP
+            if tiny.any():
+                uv[idx[tiny]] = new[tiny]
+                go = ~tiny
+                idx, x, new, step, r, Q = idx[go], x[go], new[go], step[go], r[go], Q[go]
+                if idx.size == 0:
                     break
-                t[worse] *= 0.5
-                cand = np.clip(x[worse] + t[worse, None] * step[worse], lo, hi)
-                new[worse] = cand
-                f1[worse] = fval(cand, P[idx[worse]])
+            f0 = 0.5 * _dot(r, r)
+            dn = self._scattered(new[:, 0], new[:, 1], 2)
+            dn = {k: getattr(dn, k) for k in names}
+            rn = dn["point"] - Q
+            f1 = 0.5 * _dot(rn, rn)
+            worse = f1 > f0
+            if worse.any():
+                # Near the minimum the decrease of f predicted by the quadratic model,
+                # -g.step/2 (Newton or reduced Newton), is below the rounding level of f
+                # (~ |r| eps |S|): f cannot tell better from worse there. Accept such a
+                # full Newton step if the free gradient at least halves (measured with
+                # the order-2 evaluation at the new point that is there anyway);
+                # otherwise backtrack on f as before.
+                w = np.nonzero(worse)[0]
+                pred = -0.5 * (g0[w] * step[w, 0] + g1[w] * step[w, 1])
+                rw = np.sqrt(2.0 * f0[w])
+                noise = PROJ_F_NOISE * rw * (self._coord_scale + np.abs(Q[w]).max(axis=1))
+                mu, mv = ~fz_u[w], ~fz_v[w]
+                go_old = np.hypot(g0[w] * mu, g1[w] * mv)
+                rnw = rn[w]
+                go_new = np.hypot(_dot(rnw, dn["su"][w]) * mu, _dot(rnw, dn["sv"][w]) * mv)
+                ok = ~notpd[w] & (pred <= noise) & (go_new <= 0.5 * go_old)
+                worse[w[ok]] = False
+                f1[w[ok]] = f0[w[ok]]           # accepted: not "worse" below either
+            worse = f1 > f0 * (1 + 1e-15) + 1e-300
+            back = None
+            if worse.any():
+                # backtracking (order-0 evaluations) for the points that got worse
+                back = np.nonzero(worse)[0]
+                xb, sb, f0b, Qb = x[back], step[back], f0[back], Q[back]
+                newb, f1b = new[back], f1[back]
+                t = np.ones(back.size)
+                for _h in range(PROJ_LINE_SEARCH_HALVINGS):
+                    wb = f1b > f0b * (1 + 1e-15) + 1e-300
+                    if not wb.any():
+                        break
+                    t[wb] *= 0.5
+                    cand = np.clip(xb[wb] + t[wb, None] * sb[wb], lo, hi)
+                    newb[wb] = cand
+                    f1b[wb] = fval(cand, Qb[wb])
+                new[back] = newb
+                f1[back] = f1b
             worse = f1 > f0
             new[worse] = x[worse]
-            moved = np.abs(new - x) / width
+            moved = (np.abs(new - x) / width).max(axis=1)
             uv[idx] = new
-            done = (moved.max(axis=1) <= PROJ_STEP_TOL) | worse
-            active[idx[done]] = False
+            keep = ~((moved <= PROJ_STEP_TOL) | worse)
+            idx, x = idx[keep], new[keep]
+            d = {k: v[keep] for k, v in dn.items()}
+            if back is not None:
+                # accepted after backtracking: derivatives at the accepted point
+                redo = np.zeros(worse.size, bool)
+                redo[back] = True
+                redo = np.nonzero(redo[keep])[0]
+                if redo.size:
+                    dr = self._scattered(x[redo, 0], x[redo, 1], 2)
+                    for k in names:
+                        d[k][redo] = getattr(dr, k)
         pt = self._scattered(uv[:, 0], uv[:, 1], 0).point
         dist = np.linalg.norm(pt - P, axis=-1)
         return Projection(uv=uv, point=pt, distance=dist)
