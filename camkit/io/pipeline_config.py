@@ -115,7 +115,7 @@ class OperationSpec:
     tool_side: str = "auto"
     orientation: str = "search"
     max_iterations: int = 10
-    samples_per_segment: int = 32
+    samples_per_segment: int = 16
     on_infeasible: str = "error"
     end_condition: str = "bessel"
 

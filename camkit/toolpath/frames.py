@@ -4,12 +4,21 @@ Local frame (paper Fig. 3, FORMATS.md section 1): ``X_L`` the unit tangent of th
 cutting direction, ``Z_L`` the unit surface normal on the tool side,
 ``Y_L = Z_L x X_L``. The cutter frame is the local frame rotated by the lead ``lambda``
 about ``Y_L``, then by the tilt ``omega`` about ``Z_L``, then translated by ``-r`` along
-``X_L`` (Eq. 10)::
+its own x axis (Eq. 10), so that the CC point is the cutter-frame rim point ``(r, 0, 0)``
+and, for ``omega = 0``, the tool axis is ``sin(lambda) X_L + cos(lambda) Z_L``.
 
-    q^ = q^_trLG . q^_r(lambda) . q^_r(omega) . q^_t(-r)
+Both rotations are about axes of the *local* frame (the tilt turns the leaning cutter
+about the surface normal through the CC point), so the rotation is
+``R_Z(omega) R_Y(lambda)`` and the dual-quaternion product reads::
 
-so that the CC point is the cutter-frame rim point ``(r, 0, 0)`` and, for ``omega = 0``,
-the tool axis is ``sin(lambda) X_L + cos(lambda) Z_L``.
+    q^ = q^_trLG . q^_r(omega) . q^_r(lambda) . q^_t(-r)
+
+The paper prints the middle factors as ``q^_r(lambda) . q^_r(omega)``; read with the
+usual product (right factor applied first) that would spin the cutter about its own axis
+and, for ``omega != 0``, put the lowest rim point ``r sin(lambda) (1 - cos(omega))``
+below the CC point, gouging even a plane. The order above keeps the CC point the lowest
+point of the bottom for every ``omega`` and gives the effective cutting radius
+``r cos^2(omega) / sin(lambda)`` of MOTION_MATH.md section 5 (both tested).
 """
 from __future__ import annotations
 
@@ -150,7 +159,7 @@ def cutter_poses(origin, rotation, lead_deg, tilt_deg, radius):
     Returns
     -------
     (..., 8) ndarray
-        ``q^_trLG . q^_r(lambda) . q^_r(omega) . q^_t(-r)``.
+        ``q^_trLG . q^_r(omega) . q^_r(lambda) . q^_t(-r)`` (module docstring).
     """
     origin = np.asarray(origin, dtype=float)
     shape = np.broadcast_shapes(origin.shape[:-1], np.shape(lead_deg), np.shape(tilt_deg))
@@ -161,4 +170,4 @@ def cutter_poses(origin, rotation, lead_deg, tilt_deg, radius):
     q_lam = dqm.dq_from_rotation_translation(dqm.quat_from_axis_angle([0.0, 1.0, 0.0], lam), zeros)
     q_om = dqm.dq_from_rotation_translation(dqm.quat_from_axis_angle([0.0, 0.0, 1.0], om), zeros)
     q_tr = dqm.dq_from_rotation_translation(np.array([0.0, 0.0, 0.0, 1.0]), [-radius, 0.0, 0.0])
-    return dqm.dq_normalize(dqm.dq_mul(dqm.dq_mul(dqm.dq_mul(q_lg, q_lam), q_om), q_tr))
+    return dqm.dq_normalize(dqm.dq_mul(dqm.dq_mul(dqm.dq_mul(q_lg, q_om), q_lam), q_tr))

@@ -58,9 +58,8 @@ class Round:
     max_gouge: float
     max_deviation: float
     collisions: int
-    failing_samples: int
-    gouge_fails: int
-    deviation_fails: int
+    pose_fails: int
+    fitness_fails: int
     hull_flags: int
 
 
@@ -150,25 +149,23 @@ def plan_pass(curve, cutter, checker, scene, settings: PassSettings, progress=No
         poses = dqm.align_signs(poses)
         motion = interpolate_poses(poses, pose_knots(poses, cutter.radius), settings.end_condition)
         motion.check_weights()
-        check = verify_motion(motion, checker, scene, cutter, limits, settings.samples_per_segment)
-        gk, dk, _ = check.kinds()
+        check = verify_motion(motion, curve, w, checker, scene, cutter, limits,
+                              settings.samples_per_segment)
+        pf, ff = check.pose_fails, check.fit_fails
         rounds.append(Round(len(w), check.max_gouge, check.max_deviation, check.collisions,
-                            int(check.fails.sum()), int(gk.sum()), int(dk.sum()), check.hull_flags))
+                            int(pf.sum()), int(ff.sum()), check.hull_flags))
         if progress:
             progress(f"pass {curve.direction}={curve.at:g} round {it}: {len(w)} CLs, "
                      f"max gouge {check.max_gouge:.3g}, max deviation {check.max_deviation:.3g}, "
-                     f"{int(check.fails.sum())} failing samples")
+                     f"{int(pf.sum())} gouging/colliding poses, {int(ff.sum())} points out of "
+                     f"tolerance")
         if check.ok or not settings.correct:
             break
         if it == settings.max_iterations:
-            k = int(np.flatnonzero(check.fails)[0])
-            uv = check.checks.gouge_uv[k]
             raise InfeasibleError(
                 f"pass {curve.direction}={curve.at:g}: the verify-and-modify loop did not "
-                f"converge in max_iterations={settings.max_iterations}: at motion parameter "
-                f"{check.x[k]:.6g} (near (u, v)=({uv[0]:.4g}, {uv[1]:.4g})) gouge "
-                f"{check.checks.gouge[k]:.3g}, deviation {check.checks.deviation[k]:.3g}, "
-                f"collision {check.checks.collision[k]:.3g}")
+                f"converge in max_iterations={settings.max_iterations}: "
+                + _worst(curve, check))
         new_w = _supplementary(curve, cutter, motion, check, w)
         new = orient(curve, new_w, cutter, checker, scene, accept, rules)
         if not new.feasible.all():
@@ -183,24 +180,52 @@ def plan_pass(curve, cutter, checker, scene, settings: PassSettings, progress=No
                       dqm.align_signs(poses), motion, check, tuple(rounds), initial_w, g0, c0)
 
 
-def _supplementary(curve, cutter, motion, check, w):
-    """Supplementary CC points (paper 4.3.1): one per failing segment, at its worst sample.
+def _worst(curve, check):
+    """One line on the worst remaining problem of a check."""
+    c, lim = check.checks, check.limits
+    if check.pose_fails.any():
+        k = int(np.argmax(np.maximum(c.gouge, c.collision)))
+        kind, depth = (("gouge", c.gouge[k]) if c.gouge[k] >= c.collision[k]
+                       else ("collision", c.collision[k]))
+        uv = c.gouge_uv[k] if kind == "gouge" else c.collision_uv[k]
+        return (f"{kind} {depth:.3g} (limit {lim.gouge:.3g}) near (u, v)=({uv[0]:.4g}, "
+                f"{uv[1]:.4g})")
+    h = np.where(np.isfinite(check.fit_h), check.fit_h, np.inf)
+    k = int(np.argmax(h))
+    uv = curve.uv(check.fit_w[k])
+    return (f"surface error {h[k]:.3g} (limit {lim.deviation:.3g}) at (u, v)=({uv[0]:.4g}, "
+            f"{uv[1]:.4g})")
 
-    The worst sample's CC-curve point ``P(0, t)`` (Eq. 13) is projected onto the pass
-    curve; the result is kept strictly inside the segment's interval of CC parameters.
+
+def _supplementary(curve, cutter, motion, check, w):
+    """Supplementary CC points (paper 4.3.1): one per failing CL interval.
+
+    A gouging or colliding pose sample contributes the point of the pass curve nearest
+    its CC-curve point ``P(0, t)`` (Eq. 13); a fitness sample out of tolerance
+    contributes its own design point. Per interval the worst one (relative to its limit)
+    is kept, strictly inside the interval.
     """
-    seg, t = motion.locate(check.x)
-    c = check.checks
-    lim = check.limits
-    badness = np.maximum.reduce([c.gouge / lim.gouge, c.collision / lim.gouge,
-                                 np.where(np.isfinite(c.deviation), c.deviation, 0.0) / lim.deviation])
+    c, lim = check.checks, check.limits
+    cand_w, cand_bad = [], []
+    pf = np.flatnonzero(check.pose_fails)
+    if pf.size:
+        seg, t = motion.locate(check.x[pf])
+        cc = motion.transform(check.x[pf], np.array([cutter.radius, 0.0, 0.0]))
+        seed = w[seg] + t * (w[seg + 1] - w[seg])
+        cand_w.append(curve.closest_parameter(cc, seed))
+        cand_bad.append(np.maximum(c.gouge[pf], c.collision[pf]) / lim.gouge)
+    ff = np.flatnonzero(check.fit_fails)
+    if ff.size:
+        cand_w.append(check.fit_w[ff])
+        h = check.fit_h[ff]
+        cand_bad.append(np.where(np.isfinite(h), h / lim.deviation, np.inf))
+    cw, cb = np.concatenate(cand_w), np.concatenate(cand_bad)
+    interval = np.clip(np.searchsorted(w, cw, side="right") - 1, 0, len(w) - 2)
     out = []
-    for s in np.unique(seg[check.fails]):
-        idx = np.flatnonzero((seg == s) & check.fails)
-        k = idx[np.argmax(badness[idx])]
+    for s in np.unique(interval):
+        idx = np.flatnonzero(interval == s)
+        wn = float(cw[idx[np.argmax(cb[idx])]])
         a, b = w[s], w[s + 1]
-        cc_point = motion.transform(check.x[k], [cutter.radius, 0.0, 0.0])
-        wn = float(curve.closest_parameter(cc_point[None], [a + t[k] * (b - a)])[0])
         gap = MIN_GAP_FRACTION * (b - a)
         if not (a + gap <= wn <= b - gap):
             wn = 0.5 * (a + b)

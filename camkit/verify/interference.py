@@ -6,9 +6,6 @@ sample point's signed distance to the designed NURBS surface gives
 
 * ``gouge``: the deepest point of the bottom face below the surface (types I and II of
   the swept bottom: the face and its boundary circle), ``max(0, -min sd)``;
-* ``deviation``: the gap between the bottom circle and the surface, ``min sd`` over the
-  rim, the instantaneous surface error left by the type-II swept surface (the paper's
-  "minimal distance between the cutter bottom circle and designed surface");
 * ``collision``: the deepest point of the cylindrical side inside the material.
 
 Distances are measured along the surface normal; a point beyond the patch edge does not
@@ -41,11 +38,6 @@ class PoseChecks:
         Depth of the deepest bottom-face point below the design surface (>= 0).
     gouge_uv : (n, 2) ndarray
         Surface parameters at the deepest bottom-face point.
-    deviation : (n,) ndarray
-        Smallest signed distance of the rim to the surface (the gap; negative when the
-        rim gouges; ``inf`` when the whole rim is beyond the patch).
-    deviation_uv : (n, 2) ndarray
-        Foot parameters of the rim point nearest the surface.
     collision : (n,) ndarray
         Depth of the deepest side point inside the material (>= 0).
     collision_uv : (n, 2) ndarray
@@ -53,20 +45,17 @@ class PoseChecks:
 
     gouge: np.ndarray
     gouge_uv: np.ndarray
-    deviation: np.ndarray
-    deviation_uv: np.ndarray
     collision: np.ndarray
     collision_uv: np.ndarray
 
     @staticmethod
     def concatenate(parts):
         return PoseChecks(*(np.concatenate([getattr(p, f) for p in parts]) for f in
-                            ("gouge", "gouge_uv", "deviation", "deviation_uv", "collision",
-                             "collision_uv")))
+                            ("gouge", "gouge_uv", "collision", "collision_uv")))
 
     def take(self, index):
-        return PoseChecks(self.gouge[index], self.gouge_uv[index], self.deviation[index],
-                          self.deviation_uv[index], self.collision[index], self.collision_uv[index])
+        return PoseChecks(self.gouge[index], self.gouge_uv[index], self.collision[index],
+                          self.collision_uv[index])
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,14 +90,10 @@ class InterferenceChecker:
         n = len(m)
         c = self.cutter
         bottom = c.bottom_points(RIM_POINTS, RINGS)
-        nb = len(bottom)
         sd_b, uv_b = self._distances(m, bottom)
         rows = np.arange(n)
         j = np.argmin(sd_b, axis=1)
         gouge, gouge_uv = np.maximum(0.0, -sd_b[rows, j]), uv_b[rows, j]
-        rim = sd_b[:, :RIM_POINTS]
-        j = np.argmin(rim, axis=1)
-        deviation, deviation_uv = rim[rows, j], uv_b[rows, j]
         collision = np.zeros(n)
         collision_uv = np.full((n, 2), np.nan)
         mask = np.ones(n, bool) if side_mask is None else np.asarray(side_mask, bool)
@@ -119,7 +104,7 @@ class InterferenceChecker:
             r = np.arange(len(k))
             collision[mask] = np.maximum(0.0, -sd_s[r, k])
             collision_uv[mask] = uv_s[r, k]
-        return PoseChecks(gouge, gouge_uv, deviation, deviation_uv, collision, collision_uv)
+        return PoseChecks(gouge, gouge_uv, collision, collision_uv)
 
     def _distances(self, matrices, local):
         world = np.einsum("nij,pj->npi", matrices[:, :3, :3], local) + matrices[:, None, :3, 3]

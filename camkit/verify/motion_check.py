@@ -7,8 +7,13 @@ the shank at consecutive samples) against the conservative offset meshes of
 :class:`~camkit.verify.scene.CollisionScene`. An interval that FCL flags while the exact
 checks pass at both its ends is bisected and checked exactly again, up to
 ``REFINE_DEPTH`` times, so that the exact narrow phase decides wherever the broad phase
-saw a possible problem. The same routine checks a poly-line (APT) path through
-:func:`check_poses`.
+saw a possible problem.
+
+Fitness is checked on the design side: at ``samples_per_segment`` points of the pass
+curve per CL interval, the material the swept bottom circle leaves along the normal
+(:func:`~camkit.verify.fitness.swept_deviation`, exact on the rational swept surface).
+The same checks run on a poly-line (APT) path through :func:`check_poses` and
+:func:`~camkit.verify.fitness.sampled_deviation`.
 """
 from __future__ import annotations
 
@@ -16,9 +21,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from camkit.verify.fitness import sampled_deviation, swept_deviation
 from camkit.verify.interference import PoseChecks
 
-__all__ = ["Limits", "MotionCheck", "verify_motion", "check_poses", "REFINE_DEPTH"]
+__all__ = ["Limits", "MotionCheck", "verify_motion", "verify_polyline", "check_poses",
+           "REFINE_DEPTH"]
 
 #: Bisections of an interval that FCL flags but whose end samples pass.
 REFINE_DEPTH = 2
@@ -43,28 +50,46 @@ class Limits:
 
 @dataclass(frozen=True, eq=False)
 class MotionCheck:
-    """The checks of a motion at its samples, sorted by parameter.
+    """What the checks of a motion (or poly-line path) found.
 
     Attributes
     ----------
     x : (n,) ndarray
-        Global motion parameters of the samples.
+        Path parameters of the pose samples, sorted.
     checks : PoseChecks
-    fails : (n,) bool ndarray
-        Samples that break a limit.
+        Gouge and collision at the pose samples.
+    fit_w : (k,) ndarray
+        Pass-curve parameters of the fitness samples.
+    fit_h : (k,) ndarray
+        Material left there (``nan``: the normal line missed the swept surface).
+    fit_x : (k,) ndarray
+        Path parameter at which the cutter leaves that material.
     hull_flags : int
         Swept segments FCL flagged (before the exact checks decided).
+    limits : Limits
     """
 
     x: np.ndarray
     checks: PoseChecks
-    fails: np.ndarray
+    fit_w: np.ndarray
+    fit_h: np.ndarray
+    fit_x: np.ndarray
     hull_flags: int
     limits: Limits
 
     @property
+    def pose_fails(self):
+        c = self.checks
+        return (c.gouge > self.limits.gouge) | (c.collision > self.limits.gouge)
+
+    @property
+    def fit_fails(self):
+        """Fitness samples beyond the tolerance, or where the swept surface was missed."""
+        return ~(self.fit_h <= self.limits.deviation)
+
+    @property
     def ok(self) -> bool:
-        return not bool(self.fails.any())
+        return not (self.pose_fails.any() or self.fit_fails.any())
 
     @property
     def max_gouge(self) -> float:
@@ -72,8 +97,8 @@ class MotionCheck:
 
     @property
     def max_deviation(self) -> float:
-        d = self.checks.deviation[np.isfinite(self.checks.deviation)]
-        return float(max(d.max(initial=0.0), 0.0))
+        h = self.fit_h[np.isfinite(self.fit_h)]
+        return float(max(h.max(initial=0.0), 0.0))
 
     @property
     def max_collision(self) -> float:
@@ -81,18 +106,12 @@ class MotionCheck:
 
     @property
     def collisions(self) -> int:
-        """Samples whose side is inside the material by more than the limit."""
+        """Pose samples whose side is inside the material by more than the limit."""
         return int(np.count_nonzero(self.checks.collision > self.limits.gouge))
-
-    def kinds(self):
-        """Per sample, which limits fail: boolean arrays ``gouge, deviation, collision``."""
-        c = self.checks
-        dev = np.where(np.isfinite(c.deviation), c.deviation, 0.0)
-        return c.gouge > self.limits.gouge, dev > self.limits.deviation, c.collision > self.limits.gouge
 
 
 def check_poses(pose_at, x, checker, scene, cutter, limits: Limits):
-    """Checks of the poses ``pose_at(x)`` at the sample parameters ``x``, refined where FCL flags.
+    """Gouge and collision of the poses ``pose_at(x)``, refined where FCL flags.
 
     Parameters
     ----------
@@ -105,7 +124,10 @@ def check_poses(pose_at, x, checker, scene, cutter, limits: Limits):
 
     Returns
     -------
-    MotionCheck
+    x : (n,) ndarray
+        All sample parameters, sorted (refinements included).
+    checks : PoseChecks
+    hull_flags : int
     """
     x = np.asarray(x, dtype=float)
     mats = pose_at(x)
@@ -118,7 +140,7 @@ def check_poses(pose_at, x, checker, scene, cutter, limits: Limits):
     side[1:] |= shank
     res = checker.check(mats, side_mask=side)
     xs, parts = [x], [res]
-    fail = _fails(res, limits)
+    fail = _pose_fails(res, limits)
     flagged = np.flatnonzero((shank | bottom) & ~fail[:-1] & ~fail[1:])
     lo, hi, sh = x[flagged], x[flagged + 1], shank[flagged]
     for _ in range(REFINE_DEPTH):
@@ -129,7 +151,7 @@ def check_poses(pose_at, x, checker, scene, cutter, limits: Limits):
         r_mid = checker.check(m_mid, side_mask=sh)
         xs.append(mid)
         parts.append(r_mid)
-        ok_mid = ~_fails(r_mid, limits)
+        ok_mid = ~_pose_fails(r_mid, limits)
         # the halves that FCL still flags, with passing ends, go one level deeper
         nxt = []
         for a, b, ma, mb in ((lo, mid, m_lo, m_mid), (mid, hi, m_mid, m_hi)):
@@ -140,13 +162,11 @@ def check_poses(pose_at, x, checker, scene, cutter, limits: Limits):
         lo, hi, sh = (np.concatenate(parts_) for parts_ in zip(*nxt))
     allx = np.concatenate(xs)
     order = np.argsort(allx, kind="stable")
-    checks = PoseChecks.concatenate(parts).take(order)
-    return MotionCheck(allx[order], checks, _fails(checks, limits), hull_flags, limits)
+    return allx[order], PoseChecks.concatenate(parts).take(order), hull_flags
 
 
-def _fails(res: PoseChecks, limits: Limits):
-    dev = np.where(np.isfinite(res.deviation), res.deviation, 0.0)
-    return (res.gouge > limits.gouge) | (res.collision > limits.gouge) | (dev > limits.deviation)
+def _pose_fails(res: PoseChecks, limits: Limits):
+    return (res.gouge > limits.gouge) | (res.collision > limits.gouge)
 
 
 def sample_parameters(knots, samples_per_segment):
@@ -157,21 +177,65 @@ def sample_parameters(knots, samples_per_segment):
     return np.append(x, knots[-1])
 
 
-def verify_motion(motion, checker, scene, cutter, limits: Limits, samples_per_segment):
-    """Check a rational motion along its whole length.
+def verify_motion(motion, curve, w_knots, checker, scene, cutter, limits: Limits,
+                  samples_per_segment):
+    """Check a rational motion of one pass along its whole length.
 
     Parameters
     ----------
     motion : RationalMotion
+    curve : PassCurve
+        The pass the motion machines.
+    w_knots : (L + 1,) ndarray
+        Pass-curve parameters of the CC points at the motion's knots.
     checker : InterferenceChecker
     scene : CollisionScene
     cutter : FlatEndCutter
     limits : Limits
     samples_per_segment : int
+        Pose samples per motion segment and fitness samples per CL interval.
 
     Returns
     -------
     MotionCheck
     """
-    return check_poses(motion.matrices, sample_parameters(motion.knots, samples_per_segment),
-                       checker, scene, cutter, limits)
+    x, checks, flags = check_poses(motion.matrices, sample_parameters(motion.knots, samples_per_segment),
+                                   checker, scene, cutter, limits)
+    w = sample_parameters(w_knots, samples_per_segment)
+    pts, _, _, normals = curve.derivatives(w, order=1)
+    h, fx = swept_deviation(motion, cutter.radius, pts, normals, np.interp(w, w_knots, motion.knots))
+    return MotionCheck(x, checks, w, h, fx, flags, limits)
+
+
+def verify_polyline(tips, axes, curve, checker, scene, cutter, limits: Limits,
+                    samples_per_move, fitness_samples):
+    """Check a machine's poly-line path (GOTOs, tip lerp and axis slerp between them).
+
+    Parameters
+    ----------
+    tips, axes : (m, 3) ndarray
+        The GOTO points of one pass.
+    curve : PassCurve
+    samples_per_move : int
+        Pose samples per GOTO interval.
+    fitness_samples : int
+        Fitness samples along the whole pass curve.
+
+    Returns
+    -------
+    MotionCheck
+        ``x`` is the poly-line parameter (GOTO index plus fraction).
+    """
+    from camkit.post.sampling import interpolate_tip_axis, pose_matrices
+
+    def pose_at(si):
+        k = np.clip(np.floor(si).astype(int), 0, len(tips) - 2)
+        tt, aa = interpolate_tip_axis(tips[k], axes[k], tips[k + 1], axes[k + 1], si - k)
+        return pose_matrices(tt, aa)
+
+    s = sample_parameters(np.arange(len(tips), dtype=float), samples_per_move)
+    x, checks, flags = check_poses(pose_at, s, checker, scene, cutter, limits)
+    w = np.linspace(*curve.domain, fitness_samples + 1)
+    pts, _, _, normals = curve.derivatives(w, order=1)
+    h = sampled_deviation(pose_at, s, cutter.radius, pts, normals)
+    return MotionCheck(x, checks, w, h, np.full(len(w), np.nan), flags, limits)

@@ -5,12 +5,13 @@ check; the exact numbers come from the NURBS narrow phase (:mod:`camkit.verify.d
 Two offset copies of the tessellation make the FCL answers conservative despite the
 chordal error ``eps`` of the mesh:
 
-* ``gouge mesh``: vertices moved into the material by ``gouge_limit - eps``. Every mesh
+* ``gouge mesh`` (fine): vertices moved into the material by ``gouge_limit - eps``. Every mesh
   point then lies between ``gouge_limit - 2 eps`` and ``gouge_limit`` below the surface,
   so a cutter part that reaches deeper than ``gouge_limit`` below the design surface must
   intersect it (no false negatives), while a cutter that only touches the surface does not.
-* ``clearance mesh``: vertices moved out of the material by ``eps``, so that the mesh
-  encloses the surface; a shank that misses it misses the surface.
+* ``clearance mesh`` (coarse): vertices moved out of the material by its ``eps``, so that
+  the mesh encloses the surface; a shank that misses it misses the surface. Fixture and
+  holder meshes belong in this BVH too.
 
 Swept segments: the convex hull of the cutter part at two consecutive poses, an
 ``fcl.Convex``. For sampling steps at which the rational motion is straight to well
@@ -27,9 +28,14 @@ import numpy as np
 
 __all__ = ["CollisionScene", "HULL_CIRCLE_POINTS"]
 
+#: FCL finds support points of a ``Convex`` with up to this many vertices by a scan.
+FCL_BRUTE_FORCE_VERTICES = 32
 #: Points on each circle of a swept-segment hull (the polygon is circumscribed, so the
-#: hull contains the circle).
+#: hull contains the circle): two circles for the bottom disc, four for the shank, so
+#: that every hull stays within FCL_BRUTE_FORCE_VERTICES.
 HULL_CIRCLE_POINTS = 16
+SHANK_CIRCLE_POINTS = 8
+_ONE_FACE = np.array([3, 0, 1, 2], dtype=np.int32)
 
 
 def _bvh(vertices, faces):
@@ -49,45 +55,89 @@ def _circle(radius, z, n=HULL_CIRCLE_POINTS):
     return np.stack([rr * np.cos(th), rr * np.sin(th), np.full(n, z)], axis=1)
 
 
+#: Chordal error of the fine (gouge) tessellation, as a fraction of the gouge limit.
+GOUGE_MESH_FRACTION = 0.5
+#: Chordal error of the coarse (clearance) tessellation, as a fraction of the cutter
+#: radius: the shank test only needs a mesh that encloses the surface.
+CLEARANCE_MESH_FRACTION = 0.05
+
+
 @dataclass(frozen=True, eq=False)
 class CollisionScene:
-    """FCL BVHs of a tessellated surface, offset for conservative gouge and clearance tests.
+    """FCL BVHs of the design surface, offset for conservative gouge and clearance tests.
 
-    Parameters
+    Attributes
     ----------
-    tessellation : Tessellation
-        Mesh of the designed surface with vertex parameters and chordal error.
-    vertex_normals : (n_vertices, 3) ndarray
-        Unit tool-side normals of the surface at the vertices.
+    gouge_vertices, gouge_faces : (n, 3) float, (m, 3) int ndarray
+        The fine mesh moved into the material by ``gouge_limit - eps``.
+    clear_vertices, clear_faces : (n', 3) float, (m', 3) int ndarray
+        The coarse mesh moved out of the material by its chordal error.
     gouge_limit : float
-        Depth below the design surface that counts as a gouge.
     """
 
-    tessellation: object
-    vertex_normals: np.ndarray
+    gouge_vertices: np.ndarray
+    gouge_faces: np.ndarray
+    clear_vertices: np.ndarray
+    clear_faces: np.ndarray
     gouge_limit: float
     _gouge: object = field(init=False, repr=False)
     _clear: object = field(init=False, repr=False)
 
     def __post_init__(self):
-        eps = self.tessellation.chordal_error
-        if eps >= self.gouge_limit:
-            raise ValueError("the tessellation's chordal error must be below the gouge limit")
-        v = np.asarray(self.tessellation.mesh.vertices)
-        f = np.asarray(self.tessellation.mesh.faces)
-        n = self.vertex_normals
-        object.__setattr__(self, "_gouge", _bvh(v - (self.gouge_limit - eps) * n, f))
-        object.__setattr__(self, "_clear", _bvh(v + eps * n, f))
+        object.__setattr__(self, "_gouge", _bvh(self.gouge_vertices, self.gouge_faces))
+        object.__setattr__(self, "_clear", _bvh(self.clear_vertices, self.clear_faces))
+
+    @classmethod
+    def build(cls, surface, side, gouge_limit, radius):
+        """Tessellate ``surface`` twice and offset the meshes (module docstring).
+
+        Parameters
+        ----------
+        surface : Surface
+        side : float
+            Tool side as a multiple of ``Su x Sv``.
+        gouge_limit : float
+        radius : float
+            Cutter radius (sets the coarse mesh's chordal error).
+        """
+        def offset_mesh(tol, sign, amount):
+            tess = surface.tessellate(tol)
+            eps = tess.chordal_error
+            n = side * surface.normal(tess.uv[:, 0], tess.uv[:, 1])
+            v = np.asarray(tess.mesh.vertices) + sign * amount(eps) * n
+            return v, np.asarray(tess.mesh.faces)
+
+        gv, gf = offset_mesh(GOUGE_MESH_FRACTION * gouge_limit, -1.0, lambda e: gouge_limit - e)
+        cv, cf = offset_mesh(CLEARANCE_MESH_FRACTION * radius, +1.0, lambda e: e)
+        return cls(gv, gf, cv, cf, float(gouge_limit))
+
+    def near(self, points, reach):
+        """The same scene with the gouge mesh cut down to faces within ``reach`` of ``points``.
+
+        The bottom disc never leaves the neighbourhood of its pass, so per pass the
+        gouge BVH can be this band: smaller, faster to query.
+        """
+        from scipy.spatial import cKDTree
+
+        d, _ = cKDTree(np.asarray(points, dtype=float)).query(self.gouge_vertices)
+        keep_v = d <= reach
+        faces = self.gouge_faces[keep_v[self.gouge_faces].any(axis=1)]
+        used, inverse = np.unique(faces, return_inverse=True)
+        return CollisionScene(self.gouge_vertices[used], inverse.reshape(-1, 3).astype(np.int32),
+                              self.clear_vertices, self.clear_faces, self.gouge_limit)
 
     @staticmethod
     def _hull_hits(vertices_world, target):
-        """Whether the convex hull of ``vertices_world (m, 3)`` intersects ``target``."""
-        import fcl
-        from scipy.spatial import ConvexHull
+        """Whether the convex hull of ``vertices_world (m <= 32, 3)`` intersects ``target``.
 
-        hull = ConvexHull(vertices_world)
-        faces = np.hstack([np.full((len(hull.simplices), 1), 3), hull.simplices]).ravel()
-        geom = fcl.Convex(vertices_world, len(hull.simplices), faces)
+        FCL's GJK needs only the support mapping of a ``Convex``, which for at most
+        ``FCL_BRUTE_FORCE_VERTICES`` vertices is a scan over the vertices (the face list
+        feeds hill climbing on larger ones), so no Qhull run is needed here: it would cost
+        ten times the query. tests/test_scene.py checks this against true hull faces.
+        """
+        import fcl
+
+        geom = fcl.Convex(vertices_world, 1, _ONE_FACE)
         obj = fcl.CollisionObject(geom, fcl.Transform())
         return fcl.collide(obj, target, fcl.CollisionRequest(), fcl.CollisionResult()) > 0
 
@@ -112,7 +162,8 @@ class CollisionScene:
 
     def swept_shank_hits(self, start, end, radius, z_min, length):
         """Swept shank segments (``z_min <= z <= length``) meeting the clearance mesh: ``(k,)``."""
-        local = np.concatenate([_circle(radius, z_min), _circle(radius, length)])
+        local = np.concatenate([_circle(radius, z_min, SHANK_CIRCLE_POINTS),
+                                _circle(radius, length, SHANK_CIRCLE_POINTS)])
         return self._swept(start, end, local, self._clear)
 
     def shank_hits(self, matrices, radius, z_min, length):

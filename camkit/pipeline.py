@@ -1,0 +1,296 @@
+"""One pipeline run: surface -> CC points -> CLs -> motion -> verify/modify -> outputs.
+
+``run(pipeline)`` is the library entry point behind ``camkit run``. It plans every
+pass of the pipeline with :func:`camkit.toolpath.plan.plan_pass`, samples each verified
+motion into GOTOs that a machine can interpolate linearly, checks that poly-line path
+too, and writes ``motion.json``, ``toolpath.apt``, ``summary.json`` and ``cl.csv``
+atomically into the output directory (all or nothing).
+
+Tolerance budget: of ``gouge_tolerance`` (and ``tolerance``), the share
+``APT_FRACTION * gouge_tolerance`` is kept for the machine's linear interpolation between
+GOTOs; the exact motion is verified against the rest, so that the APT path stays within
+both tolerances by the triangle inequality.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from camkit import __version__
+from camkit.errors import InfeasibleError, InputError
+
+__all__ = ["run", "RunResult", "PassOutcome", "plan", "APT_FRACTION", "APT_CHECK_SAMPLES"]
+
+#: Share of ``gouge_tolerance`` kept for linear interpolation between GOTOs.
+APT_FRACTION = 0.25
+#: Samples per GOTO interval at which the written poly-line path is checked.
+APT_CHECK_SAMPLES = 2
+#: Reach of a pass's gouge mesh around its pass curve, in cutter radii.
+PASS_REACH = 2.5
+#: Points of the pass curve that define that band.
+PASS_BAND_POINTS = 400
+
+
+@dataclass(frozen=True, eq=False)
+class PassOutcome:
+    """A planned pass and what its machine path measured.
+
+    Attributes
+    ----------
+    result : PassResult
+        The verified rational motion and its CLs.
+    goto_x : (n,) ndarray
+        Motion parameters of the GOTO points.
+    tips, axes : (n, 3) ndarray
+        The GOTO points.
+    apt_check : MotionCheck
+        The checks of the linearly interpolated GOTO path.
+    """
+
+    result: object
+    goto_x: np.ndarray
+    tips: np.ndarray
+    axes: np.ndarray
+    apt_check: object
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    """What :func:`run` produced: the config, the surface, the passes and the summary."""
+
+    config: object
+    surface: object
+    passes: tuple
+    skipped: tuple
+    summary: dict
+    out_dir: Path | None
+
+    @property
+    def motions(self):
+        return [p.result.motion for p in self.passes]
+
+
+class _Stages:
+    """Wall-clock time per stage, for ``summary.json``'s ``timings_s``."""
+
+    def __init__(self):
+        self.t0 = time.perf_counter()
+        self.times = {}
+
+    def add(self, name, since):
+        self.times[name] = self.times.get(name, 0.0) + time.perf_counter() - since
+
+    def as_dict(self):
+        out = {k: round(v, 4) for k, v in self.times.items()}
+        out["total"] = round(time.perf_counter() - self.t0, 4)
+        return out
+
+
+def _say(progress, message):
+    if progress:
+        import sys
+
+        print(f"camkit: {message}", file=sys.stderr, flush=True)
+
+
+def _config(pipeline, out_dir):
+    from camkit.io.pipeline_config import PipelineConfig, load_pipeline, pipeline_from_dict
+
+    if isinstance(pipeline, PipelineConfig):
+        return pipeline
+    if isinstance(pipeline, dict):
+        return pipeline_from_dict(pipeline, out_dir=out_dir)
+    return load_pipeline(pipeline, out_dir=out_dir)
+
+
+def _check_passes(config, surface):
+    op = config.operation
+    (u0, u1), (v0, v1) = surface.domain
+    lo, hi, name = (u0, u1, "u") if op.direction == "v" else (v0, v1, "v")
+    for i, at in enumerate(op.passes):
+        if not lo <= at <= hi:
+            raise InputError(f"pass {at:g} is outside the surface's {name} domain "
+                             f"[{lo:g}, {hi:g}] (direction {op.direction} fixes {name})",
+                             source=str(config.source), key=f"operation.passes[{i}]")
+
+
+def plan(config, progress=False):
+    """Plan and verify every pass of a validated config (no files written).
+
+    Returns
+    -------
+    surface, outcomes, skipped, stages
+    """
+    from camkit.cutter import FlatEndCutter
+    from camkit.io.surface_file import load_surface
+    from camkit.post.sampling import machine_samples
+    from camkit.toolpath.frames import PassCurve, tool_side_sign
+    from camkit.toolpath.orientation import OrientationRules
+    from camkit.toolpath.plan import PassSettings, plan_pass
+    from camkit.verify.distance import SurfaceDistance
+    from camkit.verify.interference import InterferenceChecker
+    from camkit.verify.motion_check import Limits, verify_polyline
+    from camkit.verify.scene import CollisionScene
+
+    stages = _Stages()
+    t = time.perf_counter()
+    op = config.operation
+    surface = load_surface(config.surface, patch=config.patch)
+    if surface.units != config.units:
+        raise InputError(f"surface units '{surface.units}' differ from the pipeline's "
+                         f"'{config.units}'", source=str(config.source), key="units")
+    _check_passes(config, surface)
+    cutter = FlatEndCutter(config.cutter.radius, config.cutter.length)
+    apt_tol = APT_FRACTION * op.gouge_tolerance
+    limits = Limits(deviation=op.tolerance - apt_tol, gouge=op.gouge_tolerance - apt_tol)
+    side = tool_side_sign(surface, op.tool_side)
+    stages.add("load", t)
+
+    t = time.perf_counter()
+    _say(progress, "tessellating the surface and building the collision scene")
+    scene = CollisionScene.build(surface, side, limits.gouge, cutter.radius)
+    checker = InterferenceChecker(SurfaceDistance(surface, side), cutter)
+    stages.add("scene", t)
+
+    rules = OrientationRules(op.lead, op.tilt, op.max_lead, op.max_tilt, op.lead_step,
+                             op.tilt_step, op.orientation)
+    settings = PassSettings(op.cc_tolerance, limits, rules, op.max_iterations,
+                            op.samples_per_segment, op.end_condition)
+    outcomes, skipped = [], []
+    for at in op.passes:
+        t = time.perf_counter()
+        curve = PassCurve(surface, op.direction, float(at), side)
+        band = scene.near(curve.points(np.linspace(*curve.domain, PASS_BAND_POINTS)),
+                          PASS_REACH * cutter.radius)
+        try:
+            res = plan_pass(curve, cutter, checker, band, settings,
+                            progress=(lambda m: _say(progress, m)) if progress else None)
+        except InfeasibleError as e:
+            if op.on_infeasible != "skip":
+                raise
+            skipped.append({"direction": op.direction, "at": float(at), "reason": str(e)})
+            _say(progress, f"skipped: {e}")
+            stages.add("plan", t)
+            continue
+        stages.add("plan", t)
+        t = time.perf_counter()
+        x = machine_samples(res.motion, cutter.radius, apt_tol)
+        tips, axes = res.motion.tip_axis(x)
+        axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
+        apt_limits = Limits(deviation=op.tolerance, gouge=op.gouge_tolerance)
+        apt_check = verify_polyline(tips, axes, curve, checker, band, cutter, apt_limits,
+                                    APT_CHECK_SAMPLES, len(res.check.fit_w) - 1)
+        stages.add("post", t)
+        outcomes.append(PassOutcome(res, x, tips, axes, apt_check))
+    return surface, tuple(outcomes), tuple(skipped), stages
+
+
+def _pass_summary(o):
+    r, c, a = o.result, o.result.check, o.apt_check
+    return {
+        "direction": r.direction, "at": r.at, "n_cl": int(len(r.w)),
+        "n_modifications": r.n_modifications, "max_gouge": c.max_gouge,
+        "max_deviation": c.max_deviation, "collisions": c.collisions,
+        "max_collision_depth": c.max_collision,
+        "lead_deg": [float(r.lead.min()), float(r.lead.max())],
+        "tilt_deg": [float(r.tilt.min()), float(r.tilt.max())],
+        "samples_checked": int(len(c.x)),
+        "initial": {"n_cl": int(len(r.initial_w)),
+                    "default_posture_gouging_cl": int(np.count_nonzero(
+                        r.initial_default_gouge > 0.1 * c.limits.gouge))},
+        "rounds": [dict(rd.__dict__) for rd in r.rounds],
+        "apt": {"n_goto": int(len(o.tips)), "max_gouge": a.max_gouge,
+                "max_deviation": a.max_deviation, "collisions": a.collisions,
+                "samples_checked": int(len(a.x))},
+    }
+
+
+def summarise(config, outcomes, skipped, stages):
+    """The ``summary.json`` document (FORMATS.md section 7)."""
+    op = config.operation
+    return {
+        "format": "camkit.summary/1",
+        "name": config.name,
+        "camkit_version": __version__,
+        "tolerances": {"tolerance": op.tolerance, "gouge_tolerance": op.gouge_tolerance,
+                       "apt_share": APT_FRACTION * op.gouge_tolerance,
+                       "cc_tolerance": op.cc_tolerance},
+        "passes": [_pass_summary(o) for o in outcomes],
+        "skipped": list(skipped),
+        "timings_s": stages.as_dict(),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+
+
+def _cl_csv(outcomes):
+    rows = ["pass,index,knot,cc_u,cc_v,cc_x,cc_y,cc_z,tip_x,tip_y,tip_z,axis_i,axis_j,axis_k,"
+            "lead_deg,tilt_deg"]
+    for p, o in enumerate(outcomes):
+        r = o.result
+        tips, axes = r.motion.tip_axis(r.motion.knots)
+        for k in range(len(r.w)):
+            vals = [r.motion.knots[k], *r.cc_uv[k], *r.cc[k], *tips[k], *axes[k], r.lead[k], r.tilt[k]]
+            rows.append(f"{p},{k}," + ",".join(repr(float(v)) for v in vals))
+    return "\n".join(rows) + "\n"
+
+
+def write_outputs(config, outcomes, summary, out_dir):
+    """Write all outputs of a run atomically into ``out_dir``."""
+    from camkit.io.atomic import atomic_output_dir
+    from camkit.io.motion_file import CutterLocation, PassRecord, write_motion
+    from camkit.post.apt import write_apt
+
+    records = []
+    for o in outcomes:
+        r = o.result
+        tips, axes = r.motion.tip_axis(r.motion.knots)
+        cls = tuple(CutterLocation(tips[k], axes[k], r.cc[k], r.cc_uv[k], float(r.lead[k]),
+                                   float(r.tilt[k])) for k in range(len(r.w)))
+        records.append(PassRecord(r.direction, r.at, r.motion, cls))
+    with atomic_output_dir(out_dir) as tmp:
+        write_motion(tmp / "motion.json", records, config.cutter, config.units)
+        write_apt(tmp / "toolpath.apt", config.name, config.units, config.cutter.diameter,
+                  [(o.tips, o.axes) for o in outcomes], config.output.feedrate,
+                  config.output.rapid_clearance)
+        (tmp / "cl.csv").write_text(_cl_csv(outcomes))
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+
+
+def run(pipeline, out_dir=None, progress=False, write=True):
+    """Run a pipeline: plan, verify, and write its outputs.
+
+    Parameters
+    ----------
+    pipeline : str, Path, dict or PipelineConfig
+        A pipeline YAML file, its contents as a dict, or a validated config.
+    out_dir : str or Path, optional
+        Overrides ``output.dir``.
+    progress : bool
+        Progress lines on stderr.
+    write : bool
+        ``False`` plans and verifies without writing any file.
+
+    Returns
+    -------
+    RunResult
+    """
+    config = _config(pipeline, out_dir)
+    surface, outcomes, skipped, stages = plan(config, progress=progress)
+    if not outcomes:
+        raise InfeasibleError("no pass could be machined safely: "
+                              + "; ".join(s["reason"] for s in skipped))
+    t = time.perf_counter()
+    target = Path(config.output.dir)
+    summary = summarise(config, outcomes, skipped, stages)
+    if write:
+        write_outputs(config, outcomes, summary, target)
+        stages.add("write", t)
+        summary["timings_s"] = stages.as_dict()
+        from camkit.io.atomic import atomic_write_text
+
+        atomic_write_text(target / "summary.json", json.dumps(summary, indent=1) + "\n")
+    return RunResult(config, surface, outcomes, tuple(skipped), summary, target if write else None)

@@ -1,0 +1,110 @@
+"""Sampling the exact motion into GOTO points a machine can interpolate linearly.
+
+A 5-axis controller moves between two GOTOs with the tip on the straight line and the
+axis on the great circle (FORMATS.md section 6). Between samples ``a`` and ``b`` of the
+exact motion, at the fraction ``s`` of the way, that puts the cutter bottom off the exact
+pose by at most
+
+    e(s) = |tip(x) - lerp(tip_a, tip_b, s)| + r * angle(axis(x), slerp(axis_a, axis_b, s))
+
+(any bottom-disc point moves by at most the tip error plus ``r`` times the axis error).
+Each segment of the motion is split uniformly into ``2^k`` pieces, ``k`` the smallest for
+which ``e`` at the probes of every piece is within ``tolerance``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["machine_samples", "interpolate_tip_axis", "pose_matrices", "PROBES", "MAX_LEVEL"]
+
+#: Fractions of each piece at which the interpolation error is probed.
+PROBES = np.array([0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875])
+#: At most ``2^MAX_LEVEL`` pieces per motion segment.
+MAX_LEVEL = 12
+
+
+def _unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def interpolate_tip_axis(tip_a, axis_a, tip_b, axis_b, s):
+    """The machine's linear move: lerp of the tips, slerp of the axes.
+
+    Parameters
+    ----------
+    tip_a, axis_a, tip_b, axis_b : (..., 3) array_like
+    s : (...) array_like in ``[0, 1]``
+
+    Returns
+    -------
+    tip, axis : (..., 3) ndarray
+    """
+    s = np.asarray(s, dtype=float)[..., None]
+    tip = (1.0 - s) * tip_a + s * tip_b
+    a, b = _unit(np.asarray(axis_a, float)), _unit(np.asarray(axis_b, float))
+    cos = np.clip(np.sum(a * b, axis=-1, keepdims=True), -1.0, 1.0)
+    ang = np.arccos(cos)
+    sin = np.sin(ang)
+    small = sin < 1e-12
+    wa = np.where(small, 1.0 - s, np.sin((1.0 - s) * ang) / np.where(small, 1.0, sin))
+    wb = np.where(small, s, np.sin(s * ang) / np.where(small, 1.0, sin))
+    return tip, _unit(wa * a + wb * b)
+
+
+def _error(motion, xa, xb, radius):
+    """Largest ``e`` over the probes of pieces ``[xa, xb]``: ``(k,)``."""
+    ta, aa = motion.tip_axis(xa)
+    tb, ab = motion.tip_axis(xb)
+    x = xa[:, None] + PROBES[None, :] * (xb - xa)[:, None]
+    tx, ax = motion.tip_axis(x)
+    tl, al = interpolate_tip_axis(ta[:, None], aa[:, None], tb[:, None], ab[:, None], PROBES[None, :])
+    ang = np.arccos(np.clip(np.sum(ax * al, axis=-1), -1.0, 1.0))
+    return np.max(np.linalg.norm(tx - tl, axis=-1) + radius * ang, axis=1)
+
+
+def machine_samples(motion, radius, tolerance):
+    """Motion parameters of the GOTO points: ``(n,)`` increasing, knots included.
+
+    Parameters
+    ----------
+    motion : RationalMotion
+    radius : float
+        Cutter radius ``r``.
+    tolerance : float
+        Largest admissible ``e`` between consecutive GOTOs.
+    """
+    knots = motion.knots
+    level = np.zeros(motion.n_segments, dtype=int)
+    todo = np.arange(motion.n_segments)
+    while todo.size:
+        n = 2 ** level[todo]
+        seg = np.repeat(todo, n)
+        j = np.concatenate([np.arange(k) for k in n])
+        h = (knots[seg + 1] - knots[seg]) / np.repeat(n, n)
+        xa = knots[seg] + j * h
+        err = _error(motion, xa, xa + h, radius)
+        bad = np.unique(seg[err > tolerance])
+        bad = bad[level[bad] < MAX_LEVEL]
+        level[bad] += 1
+        todo = bad
+    parts = [knots[i] + np.arange(2 ** level[i]) * (knots[i + 1] - knots[i]) / 2 ** level[i]
+             for i in range(motion.n_segments)]
+    return np.append(np.concatenate(parts), knots[-1])
+
+
+def pose_matrices(tips, axes):
+    """Cutter-to-workpiece matrices ``(n, 4, 4)`` of poses given by tip and axis only.
+
+    The cutter is symmetric about its axis, so the rotation about it is arbitrary; the
+    frame's ``x`` is the component of whichever world axis is least parallel to the
+    tool axis, made orthogonal to it.
+    """
+    tips = np.asarray(tips, dtype=float)
+    z = _unit(np.asarray(axes, dtype=float))
+    ref = np.eye(3)[np.argmin(np.abs(z), axis=-1)]
+    x = _unit(ref - np.sum(ref * z, axis=-1, keepdims=True) * z)
+    y = np.cross(z, x)
+    m = np.zeros(tips.shape[:-1] + (4, 4))
+    m[..., :3, 0], m[..., :3, 1], m[..., :3, 2], m[..., :3, 3] = x, y, z, tips
+    m[..., 3, 3] = 1.0
+    return m

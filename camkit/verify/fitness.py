@@ -1,0 +1,139 @@
+"""Fitness: the surface error the cutter leaves along the pass (paper section 4.3.1).
+
+The surface left behind by a gouge-free motion is the swept surface of the bottom circle
+(type II, Eq. 9). At a design point ``c = C(w)`` of the pass with tool-side normal ``n``
+the error left is the height ``h`` at which the normal line ``c + h n`` meets that swept
+surface::
+
+    S(s, x) = c + h n        (3 equations, unknowns s, x, h)
+
+solved by Newton's method on the exact rational patches (:class:`~camkit.motion.swept.SweptCircle`,
+``s`` over the whole real line covers the circle: ``[0, 1]`` the half C1, outside it C2).
+``h > 0`` is material left, ``h < 0`` the rim below the surface.
+
+:func:`sampled_deviation` measures the same quantity for a path given only as poses (a
+machine's poly-line), by intersecting the normal line with each pose's bottom disc.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from camkit.motion.swept import SweptCircle
+
+__all__ = ["swept_deviation", "sampled_deviation", "NEWTON_ITERATIONS"]
+
+#: Newton iterations of the swept-surface intersection (quadratic convergence).
+NEWTON_ITERATIONS = 12
+#: Residual (model units) under which the intersection counts as converged.
+RESIDUAL_TOL = 1e-9
+
+
+def swept_deviation(motion, radius, points, normals, x_seed):
+    """Height of the swept bottom circle above design points, along their normals.
+
+    Parameters
+    ----------
+    motion : RationalMotion
+    radius : float
+    points, normals : (k, 3) ndarray
+        Design points and unit tool-side normals.
+    x_seed : (k,) ndarray
+        Motion parameters at which the CC point passes near each design point.
+
+    Returns
+    -------
+    h : (k,) ndarray
+        Material left (``nan`` where the normal line misses the swept surface).
+    x : (k,) ndarray
+        Motion parameter of the intersection.
+    """
+    sw = SweptCircle.from_motion(motion, radius, "lower")
+    p = np.asarray(points, dtype=float)
+    n = np.asarray(normals, dtype=float)
+    x = np.clip(np.asarray(x_seed, dtype=float), *motion.domain)
+    s = np.zeros(len(p))
+    tip, _ = motion.tip_axis(x)
+    h = np.sum((tip - p) * n, axis=1)
+    lo, hi = motion.domain
+    for _ in range(NEWTON_ITERATIONS):
+        seg, t = motion.locate(x)
+        dx = np.diff(motion.knots)[seg]
+        pt, ps, pt_t = sw.evaluate(seg, s, t, derivatives=True)
+        f = pt - p - h[:, None] * n
+        jac = np.stack([ps, pt_t / dx[:, None], -n], axis=2)        # (k, 3, 3)
+        ok = np.abs(np.linalg.det(jac)) > 1e-300
+        step = np.zeros_like(f)
+        step[ok] = np.linalg.solve(jac[ok], f[ok][..., None])[..., 0]
+        s = s - step[:, 0]
+        x = np.clip(x - step[:, 1], lo, hi)
+        h = h - step[:, 2]
+    seg, t = motion.locate(x)
+    res = np.linalg.norm(sw.evaluate(seg, s, t) - p - h[:, None] * n, axis=1)
+    return np.where(res < RESIDUAL_TOL * max(1.0, radius), h, np.nan), x
+
+
+def sampled_deviation(pose_at, s, radius, points, normals):
+    """Material left at design points by a path given only as poses (a poly-line).
+
+    The normal line ``c + h n`` of each design point is intersected with the bottom disc
+    of the pose ``pose_at(s_k)`` at every sample (plane ``(X - tip) . axis = 0`` within
+    ``radius`` of the tip); around the best sample a golden-section search over the path
+    parameter refines the lowest height, since between samples the tilted disc can pass
+    lower than at any of them.
+
+    Parameters
+    ----------
+    pose_at : callable
+        ``(k,) -> (k, 4, 4)`` cutter-to-workpiece matrices at path parameters.
+    s : (m,) ndarray
+        Increasing sample parameters.
+    radius : float
+    points, normals : (k, 3) ndarray
+
+    Returns
+    -------
+    (k,) ndarray
+        ``inf`` where no pose's disc is above the point.
+    """
+    s = np.asarray(s, dtype=float)
+    m = pose_at(s)
+    tips, axes = m[:, :3, 3], m[:, :3, 2]
+    best = np.full(len(points), np.inf)
+    arg = np.zeros(len(points), dtype=int)
+    for j in range(0, len(points), CHUNK):  # chunks keep the (chunk, m) temporaries small
+        h = _disc_heights(points[j:j + CHUNK, None], normals[j:j + CHUNK, None],
+                          tips[None], axes[None], radius)
+        arg[j:j + CHUNK] = np.argmin(h, axis=1)
+        best[j:j + CHUNK] = h[np.arange(h.shape[0]), arg[j:j + CHUNK]]
+    a = s[np.clip(arg - 1, 0, len(s) - 1)]
+    b = s[np.clip(arg + 1, 0, len(s) - 1)]
+
+    def height(x):
+        mx = pose_at(x)
+        return _disc_heights(points, normals, mx[:, :3, 3], mx[:, :3, 2], radius)
+
+    c, d = b - GOLDEN * (b - a), a + GOLDEN * (b - a)
+    fc, fd = height(c), height(d)
+    for _ in range(GOLDEN_ITERATIONS):
+        first = fc < fd
+        b, a = np.where(first, d, b), np.where(first, a, c)
+        c, d = b - GOLDEN * (b - a), a + GOLDEN * (b - a)
+        fc, fd = height(c), height(d)
+    return np.minimum(best, np.minimum(fc, fd))
+
+
+#: Design points per block of :func:`sampled_deviation`.
+CHUNK = 256
+#: Golden-section ratio and iterations (the bracket shrinks by 0.618 per iteration).
+GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+GOLDEN_ITERATIONS = 40
+
+
+def _disc_heights(points, normals, tips, axes, radius):
+    """Height along ``normals`` of the bottom discs above ``points`` (``inf`` off the disc)."""
+    den = np.sum(normals * axes, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = np.sum((tips - points) * axes, axis=-1) / den
+    hit = points + h[..., None] * normals
+    inside = np.sum((hit - tips) ** 2, axis=-1) <= radius * radius
+    return np.where(inside & np.isfinite(h), h, np.inf)
