@@ -283,14 +283,8 @@ def run(pipeline, out_dir=None, progress=False, write=True):
     if not outcomes:
         raise InfeasibleError("no pass could be machined safely: "
                               + "; ".join(s["reason"] for s in skipped))
-    t = time.perf_counter()
     target = Path(config.output.dir)
     summary = summarise(config, outcomes, skipped, stages)
     if write:
         write_outputs(config, outcomes, summary, target)
-        stages.add("write", t)
-        summary["timings_s"] = stages.as_dict()
-        from camkit.io.atomic import atomic_write_text
-
-        atomic_write_text(target / "summary.json", json.dumps(summary, indent=1) + "\n")
     return RunResult(config, surface, outcomes, tuple(skipped), summary, target if write else None)

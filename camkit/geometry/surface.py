@@ -833,13 +833,15 @@ class Surface:
         Muu, Muv, Mvv = mags
         budget = 8.0 * tol / 3.0
         tiny = 1e-300
-        hu = np.sqrt(budget / np.maximum(Muu, tiny))
-        hv = np.sqrt(budget / np.maximum(Mvv, tiny))
+        du = np.diff(bu)[:, None]
+        dv = np.diff(bv)[None, :]
+        # cap the steps at the span widths first, so that a straight direction (zero
+        # second derivative) gives a finite cross term
+        hu = np.minimum(np.sqrt(budget / np.maximum(Muu, tiny)), du)
+        hv = np.minimum(np.sqrt(budget / np.maximum(Mvv, tiny)), dv)
         cross = 2.0 * Muv * hu * hv
         s = np.sqrt(np.minimum(1.0, budget / np.maximum(cross, tiny)))
         hu, hv = hu * s, hv * s
-        du = np.diff(bu)[:, None]
-        dv = np.diff(bv)[None, :]
         cu = np.ceil(du / np.minimum(hu, du)).astype(int)
         cv = np.ceil(dv / np.minimum(hv, dv)).astype(int)
         return np.maximum(cu.max(axis=1), 1), np.maximum(cv.max(axis=0), 1)

@@ -6,9 +6,11 @@ From the current CC point ``C_i = C(w_i)``:
    chord of a circle of radius ``1 / kappa`` with sagitta ``tau`` (``kappa = |kappa_n|``,
    the normal curvature along the feed); for ``kappa -> 0`` it is capped at ``max_step``;
 2. the parameter step of Eq. (12), ``dw = L_i / (C'(w_i) . X_L) = L_i / |C'(w_i)|``;
-3. the chord-deviation check: the largest distance of ``C(w), w_i <= w <= w_i + dw`` from
-   the chord ``C(w_i) C(w_i + dw)`` must be ``<= tau``; otherwise ``dw`` shrinks by
-   ``SHRINK`` until it is.
+3. the chord-deviation check: the largest distance ``d`` of ``C(w), w_i <= w <= w_i + dw``
+   from the chord ``C(w_i) C(w_i + dw)`` must be ``<= tau`` (to a relative ``CHORD_SLACK``,
+   so that the exact step on a circle is kept); otherwise ``dw`` shrinks by
+   ``SHRINK_SAFETY sqrt(tau / d)`` (the sagitta grows as the square of the chord), but
+   never below ``MIN_SHRINK``, until it is.
 
 The last CC point is the domain end.
 """
@@ -18,8 +20,12 @@ import numpy as np
 
 __all__ = ["cc_parameters", "chord_deviation"]
 
-#: Factor by which a parameter step shrinks when its chord deviation exceeds tau.
-SHRINK = 0.7
+#: Smallest factor by which a parameter step whose chord deviation exceeds tau shrinks.
+MIN_SHRINK = 0.1
+#: Safety factor of the square-root shrink.
+SHRINK_SAFETY = 0.98
+#: Relative slack of the chord-deviation test (round-off on an exact circle step).
+CHORD_SLACK = 1e-9
 #: Points per step at which the chord deviation is measured.
 CHORD_SAMPLES = 24
 #: A final step shorter than this fraction of the previous one is merged into it.
@@ -75,10 +81,13 @@ def cc_parameters(curve, tau, max_step=None):
         step_len = min(step_len, max_step)
         dw = step_len / max(np.linalg.norm(dw_vec), np.finfo(float).tiny)  # Eq. (12)
         dw = min(dw, w_end - w)
-        while chord_deviation(curve, w, w + dw) > tau:
-            dw *= SHRINK
+        dev = chord_deviation(curve, w, w + dw)
+        while dev > tau * (1 + CHORD_SLACK):
+            dw *= max(MIN_SHRINK, SHRINK_SAFETY * np.sqrt(tau / dev))
+            dev = chord_deviation(curve, w, w + dw)
         w_next = w + dw
-        if w_end - w_next < MIN_LAST_FRACTION * dw and chord_deviation(curve, w, w_end) <= tau:
+        if (w_end - w_next < MIN_LAST_FRACTION * dw
+                and chord_deviation(curve, w, w_end) <= tau * (1 + CHORD_SLACK)):
             w_next = w_end
         ws.append(w_next)
         w = w_next

@@ -25,7 +25,8 @@ import numpy as np
 from camkit.geometry import dualquat as dqm
 from camkit.toolpath.frames import cutter_poses, local_frames
 
-__all__ = ["OrientationRules", "Orientation", "orient", "local_min_lead", "MODES"]
+__all__ = ["OrientationRules", "Orientation", "orient", "check_postures", "local_min_lead",
+           "MODES"]
 
 MODES = ("search", "curvature")
 #: Candidate leads checked together per CC point in one vectorised round.
@@ -125,6 +126,22 @@ def local_min_lead(curve, w, radius, tilt_deg, max_lead, lead=0.0):
     return np.where(ok.any(axis=1), lams[first], np.nan)
 
 
+def check_postures(curve, w, lead, tilt, cutter, checker, scene):
+    """Poses and exact gouge / collision depths of given postures at CC points ``C(w)``.
+
+    Returns
+    -------
+    poses : (m, 8) ndarray
+    gouge, collision : (m,) ndarray
+    """
+    origin, rot = local_frames(curve, np.atleast_1d(np.asarray(w, dtype=float)))
+    poses = cutter_poses(origin, rot, lead, tilt, cutter.radius)
+    mats = dqm.dq_to_matrix(poses)
+    side = scene.shank_hits(mats, cutter.radius, checker.side_z_min, cutter.length)
+    res = checker.check(mats, side_mask=side)
+    return poses, res.gouge, res.collision
+
+
 def orient(curve, w, cutter, checker, scene, gouge_limit, rules: OrientationRules,
            correct=True):
     """Find the posture of each CC point ``C(w)`` (vectorised over CC points).
@@ -160,12 +177,9 @@ def orient(curve, w, cutter, checker, scene, gouge_limit, rules: OrientationRule
 
     def measure(idx, lam, om):
         nonlocal tried
-        poses = cutter_poses(origin[idx], rot[idx], lam, om, cutter.radius)
-        mats = dqm.dq_to_matrix(poses)
-        side = scene.shank_hits(mats, cutter.radius, checker.side_z_min, cutter.length)
-        res = checker.check(mats, side_mask=side)
         tried += len(idx)
-        return res.gouge, res.collision
+        _, g, c = check_postures(curve, w[idx], lam, om, cutter, checker, scene)
+        return g, c
 
     g0, c0 = measure(np.arange(m), lead, tilt)
     gouge[:], collision[:] = g0, c0

@@ -23,7 +23,7 @@ from camkit.geometry import dualquat as dqm
 from camkit.motion.interpolate import interpolate_poses, pose_knots
 from camkit.toolpath.cc_points import cc_parameters
 from camkit.toolpath.frames import local_frames
-from camkit.toolpath.orientation import orient
+from camkit.toolpath.orientation import check_postures, orient
 from camkit.verify.motion_check import verify_motion
 
 __all__ = ["PassSettings", "PassResult", "Round", "plan_pass", "MIN_GAP_FRACTION"]
@@ -144,6 +144,8 @@ def plan_pass(curve, cutter, checker, scene, settings: PassSettings, progress=No
     if settings.correct and not ori.feasible.all():
         raise _infeasible(curve, w, ori, int(np.flatnonzero(~ori.feasible)[0]), rules)
     lead, tilt, poses = ori.lead, ori.tilt, ori.poses
+    if settings.correct:
+        lead, tilt, poses = _smooth(curve, w, lead, tilt, poses, cutter, checker, scene, accept)
     rounds = []
     for it in range(settings.max_iterations + 1):
         poses = dqm.align_signs(poses)
@@ -167,17 +169,69 @@ def plan_pass(curve, cutter, checker, scene, settings: PassSettings, progress=No
                 f"converge in max_iterations={settings.max_iterations}: "
                 + _worst(curve, check))
         new_w = _supplementary(curve, cutter, motion, check, w)
-        new = orient(curve, new_w, cutter, checker, scene, accept, rules)
-        if not new.feasible.all():
-            raise _infeasible(curve, new_w, new, int(np.flatnonzero(~new.feasible)[0]), rules)
+        new_lead, new_tilt, new_poses = _supplementary_postures(
+            curve, w, lead, tilt, new_w, cutter, checker, scene, accept, rules)
         order = np.argsort(np.concatenate([w, new_w]), kind="stable")
         w = np.concatenate([w, new_w])[order]
-        lead = np.concatenate([lead, new.lead])[order]
-        tilt = np.concatenate([tilt, new.tilt])[order]
-        poses = np.concatenate([poses, new.poses])[order]
+        lead = np.concatenate([lead, new_lead])[order]
+        tilt = np.concatenate([tilt, new_tilt])[order]
+        poses = np.concatenate([poses, new_poses])[order]
+        lead, tilt, poses = _smooth(curve, w, lead, tilt, poses, cutter, checker, scene, accept)
     origin, _ = local_frames(curve, w)
     return PassResult(curve.direction, float(curve.at), w, curve.uv(w), origin, lead, tilt,
                       dqm.align_signs(poses), motion, check, tuple(rounds), initial_w, g0, c0)
+
+
+def _supplementary_postures(curve, w, lead, tilt, new_w, cutter, checker, scene, accept, rules):
+    """Postures of supplementary CC points: the neighbours' posture interpolated along the
+    pass when it passes the checks (no orientation jump for the motion to ring over),
+    else the search of :func:`orient`. Raises :class:`InfeasibleError` if neither works."""
+    lead_i = np.interp(new_w, w, lead)
+    tilt_i = np.interp(new_w, w, tilt)
+    poses, g, c = check_postures(curve, new_w, lead_i, tilt_i, cutter, checker, scene)
+    ok = (g <= accept) & (c <= accept)
+    if ok.all():
+        return lead_i, tilt_i, poses
+    bad = np.flatnonzero(~ok)
+    found = orient(curve, new_w[bad], cutter, checker, scene, accept, rules)
+    if not found.feasible.all():
+        raise _infeasible(curve, new_w[bad], found, int(np.flatnonzero(~found.feasible)[0]), rules)
+    lead_i[bad], tilt_i[bad], poses[bad] = found.lead, found.tilt, found.poses
+    return lead_i, tilt_i, poses
+
+
+#: Sweeps of :func:`_smooth` at most.
+SMOOTH_SWEEPS = 8
+#: Posture difference (degrees) below which neighbouring postures count as equal.
+SMOOTH_DEG = 0.5
+
+
+def _smooth(curve, w, lead, tilt, poses, cutter, checker, scene, accept):
+    """Spread stronger postures to neighbouring CLs where the checks allow it.
+
+    The first feasible posture of each CC point can jump between neighbours (e.g. where a
+    wall ends); a C2 spline through such a jump rings. A CL whose neighbour is turned
+    further from the default (larger ``lead + |tilt|``) takes that neighbour's posture
+    when it passes the same checks, so postures change only where the geometry forces it.
+    """
+    lead, tilt, poses = lead.copy(), tilt.copy(), poses.copy()
+    idx = np.arange(len(w))
+    for _ in range(SMOOTH_SWEEPS):
+        strength = lead + np.abs(tilt)
+        nb = np.full((2, len(w)), -np.inf)
+        nb[0, 1:], nb[1, :-1] = strength[:-1], strength[1:]
+        src = np.where(np.argmax(nb, axis=0) == 0, idx - 1, idx + 1)
+        cand = np.flatnonzero(nb.max(axis=0) > strength + SMOOTH_DEG)
+        if cand.size == 0:
+            break
+        p, g, c = check_postures(curve, w[cand], lead[src[cand]], tilt[src[cand]], cutter,
+                                 checker, scene)
+        ok = (g <= accept) & (c <= accept)
+        if not ok.any():
+            break
+        take = cand[ok]
+        lead[take], tilt[take], poses[take] = lead[src[take]], tilt[src[take]], p[ok]
+    return lead, tilt, poses
 
 
 def _worst(curve, check):
