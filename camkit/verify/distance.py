@@ -3,7 +3,9 @@
 The sign is taken against the tool-side normal: positive on the tool side (air),
 negative inside the material. A point whose foot point lies on the patch boundary and
 that is off to the side of it (not along the normal) is beyond the designed surface and
-cannot gouge it: its distance is reported as ``+inf``.
+cannot gouge it: its distance is reported as ``+inf``. What that rule cannot see, the
+surface's own edge passing through the cutter, is checked on :attr:`SurfaceDistance.boundary`,
+dense samples of the four boundary curves (see ``InterferenceChecker``).
 """
 from __future__ import annotations
 
@@ -20,6 +22,8 @@ SEED_GRID = 96
 EDGE_TANGENTIAL_FRACTION = 1e-3
 #: Parameter slack (fraction of the domain) within which a foot point is on the boundary.
 EDGE_PARAM_FRACTION = 1e-9
+#: Samples along each of the four boundary curves (for cutters that straddle an edge).
+EDGE_SAMPLES = 2000
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,6 +41,7 @@ class SurfaceDistance:
     side: float
     _tree: object = field(init=False, repr=False)
     _seed_uv: np.ndarray = field(init=False, repr=False)
+    boundary: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
         from scipy.spatial import cKDTree
@@ -48,6 +53,11 @@ class SurfaceDistance:
         uu, vv = np.meshgrid(su, sv, indexing="ij")
         object.__setattr__(self, "_tree", cKDTree(pts))
         object.__setattr__(self, "_seed_uv", np.stack([uu.ravel(), vv.ravel()], axis=1))
+        t = np.linspace(0.0, 1.0, EDGE_SAMPLES)
+        eu, ev = u0 + t * (u1 - u0), v0 + t * (v1 - v0)
+        uv = np.concatenate([np.stack([eu, np.full_like(t, v0)], 1), np.stack([eu, np.full_like(t, v1)], 1),
+                             np.stack([np.full_like(t, u0), ev], 1), np.stack([np.full_like(t, u1), ev], 1)])
+        object.__setattr__(self, "boundary", self.surface.evaluate(uv[:, 0], uv[:, 1]))
 
     def __call__(self, points):
         """Signed distances and foot parameters.

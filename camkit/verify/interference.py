@@ -6,7 +6,8 @@ sample point's signed distance to the designed NURBS surface gives
 
 * ``gouge``: the deepest point of the bottom face below the surface (types I and II of
   the swept bottom: the face and its boundary circle), ``max(0, -min sd)``;
-* ``collision``: the deepest point of the cylindrical side inside the material.
+* ``collision``: the deepest point of the cylindrical side inside the material, or of the
+  surface's boundary curves inside the cutter (where the side passes an open edge).
 
 Distances are measured along the surface normal; a point beyond the patch edge does not
 count (it cannot cut the designed surface).
@@ -104,7 +105,25 @@ class InterferenceChecker:
             r = np.arange(len(k))
             collision[mask] = np.maximum(0.0, -sd_s[r, k])
             collision_uv[mask] = uv_s[r, k]
+            edge = self._edge_intrusion(m[mask])
+            collision[mask] = np.maximum(collision[mask], edge)
         return PoseChecks(gouge, gouge_uv, collision, collision_uv)
+
+    def _edge_intrusion(self, matrices):
+        """Depth of the surface's boundary curves inside the cutter solid, per pose ``(n,)``.
+
+        A boundary point inside the cylinder is at ``min(r - rho, z, L - z)`` from its
+        surface; at an open edge the signed distance of cutter points cannot see it.
+        """
+        c = self.cutter
+        b = self.distance.boundary
+        out = np.zeros(len(matrices))
+        for k in range(len(matrices)):  # per pose: (n_boundary, 3) at a time keeps memory flat
+            local = (b - matrices[k, :3, 3]) @ matrices[k, :3, :3]
+            rho = np.hypot(local[:, 0], local[:, 1])
+            depth = np.minimum.reduce([c.radius - rho, local[:, 2], c.length - local[:, 2]])
+            out[k] = max(0.0, float(depth.max()))
+        return out
 
     def _distances(self, matrices, local):
         world = np.einsum("nij,pj->npi", matrices[:, :3, :3], local) + matrices[:, None, :3, 3]

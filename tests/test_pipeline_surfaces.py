@@ -1,0 +1,113 @@
+"""The pipeline on analytic and awkward surfaces, each checked by the independent route."""
+import json
+
+import numpy as np
+import pytest
+
+import camkit
+import independent as ind
+import surfaces
+from camkit.errors import InfeasibleError
+from camkit.toolpath.frames import tool_side_sign
+
+R, L = 0.3, 3.0
+
+
+def pipeline(tmp_path, surface, at, **operation):
+    path = tmp_path / "surface.json"
+    path.write_text(json.dumps(surface))
+    op = {"direction": "v", "passes": [at]}
+    op.update(operation)
+    return {"name": surface["name"], "surface": str(path), "cutter": {"radius": R, "length": L},
+            "operation": op, "output": {"dir": str(tmp_path / "out")}}
+
+
+def independent_check(result, surface_dict, gouge_tol=0.001, tol=0.01):
+    """Overcut (anywhere on the surface) and material left along the pass, independently."""
+    out = result.out_dir
+    s = camkit.load_surface(surface_dict)
+    side = tool_side_sign(s)
+    pts, nrm = ind.design_samples(s, side, n=260)
+    (tips, axes), = ind.poses_from_motion(out / "motion.json", per_segment=50)
+    over = ind.overcut(pts, nrm, tips, axes, R, L)
+    op = result.config.operation
+    w = np.linspace(0, 1, 401)
+    at = np.full_like(w, op.passes[0])
+    u, v = (at, w) if op.direction == "v" else (w, at)
+    d = s.derivatives(u, v)
+    nc = side * np.cross(d.su, d.sv)
+    nc /= np.linalg.norm(nc, axis=1, keepdims=True)
+    f, knots = ind.motion_pose_function(out / "motion.json")
+    left = ind.material_left_continuous(d.point, nc, f, knots[0], knots[-1], R)
+    left = left[np.isfinite(left)]
+    assert over.max() <= gouge_tol
+    assert left.max() <= tol
+    return over.max(), left.max()
+
+
+def test_concave_cylinder_needs_sin_lead_at_least_r_over_R(tmp_path):
+    Rc = 2.0
+    res = camkit.run(pipeline(tmp_path, surfaces.concave_cylinder(R=Rc), 0.5))
+    r = res.passes[0].result
+    exact = np.degrees(np.arcsin(R / Rc))                      # 8.63 deg
+    # every CL whose bottom lies on the surface (all but the first, which hangs over the
+    # start edge) leans at least the exact lead, and the search stops at the first step
+    assert np.all(np.sin(np.radians(r.lead[1:])) >= R / Rc)
+    assert r.lead[1:].max() <= exact + 1.0 + 1e-9
+    # with the default lead of 5 deg the CLs gouge
+    assert r.initial_default_gouge.max() > 0.001
+    independent_check(res, surfaces.concave_cylinder(R=Rc))
+
+
+def test_concave_cylinder_curvature_mode_starts_at_the_local_minimum(tmp_path):
+    Rc = 2.0
+    res = camkit.run(pipeline(tmp_path, surfaces.concave_cylinder(R=Rc), 0.5, orientation="curvature"))
+    lead = res.passes[0].result.lead[1:]
+    exact = np.degrees(np.arcsin(R / Rc))
+    assert np.all(lead >= exact) and np.all(lead <= exact + 1.0)
+    independent_check(res, surfaces.concave_cylinder(R=Rc))
+
+
+def test_saddle(tmp_path):
+    res = camkit.run(pipeline(tmp_path, surfaces.saddle(), 0.5))
+    # cross-feed curvature 2 * 0.25 = 0.5 (concave) wants sin(lead) >= r * 0.5 to second
+    # order; the feed is convex, so the exact check admits a lead a little below that
+    r = res.passes[0].result
+    assert r.initial_default_gouge.max() > 0.0005       # 5 deg gouges
+    assert np.all(r.lead[1:] >= np.degrees(np.arcsin(0.5 * R)) - 1.0)
+    independent_check(res, surfaces.saddle())
+
+
+@pytest.mark.parametrize("direction", ["v", "u"])
+def test_multi_span_non_uniform_bspline(tmp_path, direction):
+    res = camkit.run(pipeline(tmp_path, surfaces.wavy_bspline(), 0.4, direction=direction))
+    assert res.summary["passes"][0]["direction"] == direction
+    independent_check(res, surfaces.wavy_bspline())
+
+
+def test_steep_wall_shank_collides_and_is_corrected(tmp_path):
+    wall = surfaces.floor_with_wall()
+    res = camkit.run(pipeline(tmp_path, wall, 0.2, max_lead=20))
+    r = res.passes[0].result
+    # the default posture collides with its shank, its bottom does not gouge
+    assert r.initial_default_collision.max() > 0.05
+    assert r.initial_default_gouge.max() < 1e-6
+    assert np.all(np.abs(r.tilt) > 0)                          # leaned away with the tilt
+    assert res.summary["passes"][0]["collisions"] == 0
+    independent_check(res, wall)
+
+
+def test_steep_wall_too_close_is_reported_not_gouged(tmp_path):
+    cfg = pipeline(tmp_path, surfaces.floor_with_wall(), 0.25, max_lead=20)
+    with pytest.raises(InfeasibleError, match=r"no gouge-free, collision-free posture at CC \(u, v\)=\(0.25, .*collides"):
+        camkit.run(cfg)
+    assert not (tmp_path / "out").exists()
+
+
+def test_skip_mode_lists_what_it_skipped(tmp_path):
+    cfg = pipeline(tmp_path, surfaces.floor_with_wall(), 0.25, max_lead=20, on_infeasible="skip")
+    cfg["operation"]["passes"] = [0.1, 0.25]
+    res = camkit.run(cfg)
+    assert [p["at"] for p in res.summary["passes"]] == [0.1]
+    assert res.summary["skipped"][0]["at"] == 0.25
+    assert "collides" in res.summary["skipped"][0]["reason"]
