@@ -49,8 +49,12 @@ def _bvh(vertices, faces):
 
 
 def _circle(radius, z, n=HULL_CIRCLE_POINTS):
-    """Circumscribed polygon of a circle at height ``z`` in the cutter frame, ``(n, 3)``."""
-    th = 2 * np.pi * np.arange(n) / n
+    """Circumscribed polygon of a circle at height ``z`` in the cutter frame, ``(n, 3)``.
+
+    The vertices sit half a step off angle 0, so that the polygon touches the circle at
+    the CC point ``(r, 0, 0)``, where the disc meets the surface.
+    """
+    th = 2 * np.pi * (np.arange(n) + 0.5) / n
     rr = radius / np.cos(np.pi / n)
     return np.stack([rr * np.cos(th), rr * np.sin(th), np.full(n, z)], axis=1)
 
