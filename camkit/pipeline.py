@@ -49,6 +49,9 @@ class PassOutcome:
         The GOTO points.
     apt_check : MotionCheck
         The checks of the linearly interpolated GOTO path.
+    fcl_swept_bottom : bool
+        Whether FCL tested the swept bottom between samples (False when the gouge limit
+        would need a finer mesh than the scene builds; the exact checks still run).
     """
 
     result: object
@@ -56,6 +59,7 @@ class PassOutcome:
     tips: np.ndarray
     axes: np.ndarray
     apt_check: object
+    fcl_swept_bottom: bool
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,7 +189,7 @@ def plan(config, progress=False):
         apt_check = verify_polyline(tips, axes, curve, checker, band, cutter, apt_limits,
                                     APT_CHECK_SAMPLES, len(res.check.fit_w) - 1)
         stages.add("post", t)
-        outcomes.append(PassOutcome(res, x, tips, axes, apt_check))
+        outcomes.append(PassOutcome(res, x, tips, axes, apt_check, band.has_gouge_mesh))
     return surface, tuple(outcomes), tuple(skipped), stages
 
 
@@ -199,6 +203,7 @@ def _pass_summary(o):
         "lead_deg": [float(r.lead.min()), float(r.lead.max())],
         "tilt_deg": [float(r.tilt.min()), float(r.tilt.max())],
         "samples_checked": int(len(c.x)),
+        "fcl_swept_bottom": bool(o.fcl_swept_bottom),
         "initial": {"n_cl": int(len(r.initial_w)),
                     "default_posture_gouging_cl": int(np.count_nonzero(
                         r.initial_default_gouge > 0.1 * c.limits.gouge))},

@@ -137,12 +137,15 @@ class RationalMotion:
             The image of ``+Z``: third column of ``R(q)``.
         """
         dq = self.dual_quaternions(x)
-        q = dq[..., :4]
-        x1, y1, z1, w1 = np.moveaxis(q, -1, 0)
-        n = x1 * x1 + y1 * y1 + z1 * z1 + w1 * w1
-        axis = np.stack([2 * (x1 * z1 + y1 * w1), 2 * (y1 * z1 - x1 * w1),
-                         w1 * w1 - x1 * x1 - y1 * y1 + z1 * z1], axis=-1) / n[..., None]
-        return dqm.dq_translation(dq), axis
+        q1, q2, q3, q4, p1, p2, p3, p4 = np.moveaxis(dq, -1, 0)
+        n = q1 * q1 + q2 * q2 + q3 * q3 + q4 * q4
+        # tip = 2 vec(q0 q*) / |q|^2 = 2 (q4 p_v - p4 q_v - p_v x q_v) / |q|^2
+        tip = np.stack([q4 * p1 - p4 * q1 - (p2 * q3 - p3 * q2),
+                        q4 * p2 - p4 * q2 - (p3 * q1 - p1 * q3),
+                        q4 * p3 - p4 * q3 - (p1 * q2 - p2 * q1)], axis=-1) * (2.0 / n)[..., None]
+        axis = np.stack([2 * (q1 * q3 + q2 * q4), 2 * (q2 * q3 - q1 * q4),
+                         q4 * q4 - q1 * q1 - q2 * q2 + q3 * q3], axis=-1) / n[..., None]
+        return tip, axis
 
     def weight(self, x):
         """``w(x) = |q(x)|^2``, the common weight of every trajectory; ``(...) -> (...)``."""

@@ -122,6 +122,8 @@ def sampled_deviation(pose_at, s, radius, points, normals):
     return np.minimum(best, np.minimum(fc, fd))
 
 
+#: Relative slack of the on-disc test, so that the CC point itself (on the rim) counts.
+RIM_SLACK = 1e-9
 #: Design points per block of :func:`sampled_deviation`.
 CHUNK = 256
 #: Golden-section ratio and iterations (the bracket shrinks by 0.618 per iteration).
@@ -135,5 +137,5 @@ def _disc_heights(points, normals, tips, axes, radius):
     with np.errstate(divide="ignore", invalid="ignore"):
         h = np.sum((tips - points) * axes, axis=-1) / den
     hit = points + h[..., None] * normals
-    inside = np.sum((hit - tips) ** 2, axis=-1) <= radius * radius
+    inside = np.sum((hit - tips) ** 2, axis=-1) <= (radius * (1.0 + RIM_SLACK)) ** 2
     return np.where(inside & np.isfinite(h), h, np.inf)

@@ -64,6 +64,10 @@ GOUGE_MESH_FRACTION = 0.5
 #: Chordal error of the coarse (clearance) tessellation, as a fraction of the cutter
 #: radius: the shank test only needs a mesh that encloses the surface.
 CLEARANCE_MESH_FRACTION = 0.05
+#: Largest fine mesh built (triangles, predicted from the coarse one: the count grows as
+#: 1 / chordal error). Beyond it the between-samples bottom test is left to the exact
+#: checks at the samples and their refinement, and the scene says so (``has_gouge_mesh``).
+MAX_GOUGE_MESH_TRIANGLES = 2_000_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,8 +92,14 @@ class CollisionScene:
     _clear: object = field(init=False, repr=False)
 
     def __post_init__(self):
-        object.__setattr__(self, "_gouge", _bvh(self.gouge_vertices, self.gouge_faces))
+        gouge = _bvh(self.gouge_vertices, self.gouge_faces) if len(self.gouge_faces) else None
+        object.__setattr__(self, "_gouge", gouge)
         object.__setattr__(self, "_clear", _bvh(self.clear_vertices, self.clear_faces))
+
+    @property
+    def has_gouge_mesh(self) -> bool:
+        """Whether swept bottom segments are tested by FCL (see MAX_GOUGE_MESH_TRIANGLES)."""
+        return self._gouge is not None
 
     @classmethod
     def build(cls, surface, side, gouge_limit, radius):
@@ -111,8 +121,13 @@ class CollisionScene:
             v = np.asarray(tess.mesh.vertices) + sign * amount(eps) * n
             return v, np.asarray(tess.mesh.faces)
 
-        gv, gf = offset_mesh(GOUGE_MESH_FRACTION * gouge_limit, -1.0, lambda e: gouge_limit - e)
-        cv, cf = offset_mesh(CLEARANCE_MESH_FRACTION * radius, +1.0, lambda e: e)
+        coarse = CLEARANCE_MESH_FRACTION * radius
+        fine = GOUGE_MESH_FRACTION * gouge_limit
+        cv, cf = offset_mesh(coarse, +1.0, lambda e: e)
+        if len(cf) * coarse / fine <= MAX_GOUGE_MESH_TRIANGLES:
+            gv, gf = offset_mesh(fine, -1.0, lambda e: gouge_limit - e)
+        else:
+            gv, gf = np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int32)
         return cls(gv, gf, cv, cf, float(gouge_limit))
 
     def near(self, points, reach):
@@ -123,6 +138,8 @@ class CollisionScene:
         """
         from scipy.spatial import cKDTree
 
+        if not self.has_gouge_mesh:
+            return self
         d, _ = cKDTree(np.asarray(points, dtype=float)).query(self.gouge_vertices)
         keep_v = d <= reach
         faces = self.gouge_faces[keep_v[self.gouge_faces].any(axis=1)]
@@ -162,6 +179,8 @@ class CollisionScene:
         ``start``, ``end`` are the cutter-to-workpiece 4x4 matrices ``(k, 4, 4)`` of the
         poses at both ends of each segment.
         """
+        if self._gouge is None:
+            return np.zeros(len(start), dtype=bool)
         return self._swept(start, end, _circle(radius, 0.0), self._gouge)
 
     def swept_shank_hits(self, start, end, radius, z_min, length):
