@@ -173,8 +173,9 @@ _Loader.add_implicit_resolver(
 
 def _compose(text: str, src: str):
     """Parse ``text``; return ``(data, lines)`` with ``lines[key_path] = line``."""
-    loader = _Loader(text)
+    loader = None
     try:
+        loader = _Loader(text)
         node = loader.get_single_node()
         if node is None:
             return None, {}
@@ -189,7 +190,8 @@ def _compose(text: str, src: str):
     except yaml.YAMLError as e:
         raise InputError(f"not valid YAML: {str(e).splitlines()[0]}", source=src) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
     return data, lines
 
 

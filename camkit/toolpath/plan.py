@@ -31,6 +31,11 @@ __all__ = ["PassSettings", "PassResult", "Round", "plan_pass", "MIN_GAP_FRACTION
 #: A supplementary CC point closer than this fraction of its interval to an existing CC
 #: point is moved to the middle of the interval instead.
 MIN_GAP_FRACTION = 0.15
+#: Samples along a pass at which its regularity is checked.
+REGULARITY_SAMPLES = 257
+#: A pass whose speed |C'(w)| falls below this fraction of its mean is degenerate there.
+DEGENERATE_SPEED = 1e-6
+
 #: A CL's own posture must gouge (and collide) by at most this fraction of the gouge
 #: limit: the paper's "distance close to 0" at a CL; the rest of the budget is left for
 #: the motion between CLs.
@@ -102,6 +107,30 @@ class PassResult:
         return len(self.rounds) - 1
 
 
+def _check_regular(curve):
+    """Refuse a pass on which the cutting direction is undefined (a pole, a collapsed edge).
+
+    Raises
+    ------
+    InfeasibleError
+        Naming the first degenerate point.
+    """
+    w = np.linspace(*curve.domain, REGULARITY_SAMPLES)
+    point, dw, _, normal = curve.derivatives(w, order=1)
+    speed = np.linalg.norm(dw, axis=1)
+    finite = np.all(np.isfinite(point), axis=1) & np.all(np.isfinite(normal), axis=1)
+    bad = ~finite | (speed <= DEGENERATE_SPEED * max(float(np.mean(speed)), np.finfo(float).tiny))
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        uv = curve.uv(w[k])
+        what = ("the whole pass lies on a collapsed edge (pole)" if bad.all() else
+                "the pass runs through a degenerate point (pole or cusp)")
+        raise InfeasibleError(
+            f"pass {curve.direction}={curve.at:g}: {what} of the surface at (u, v)=({uv[0]:.6g}, "
+            f"{uv[1]:.6g}), point ({point[k, 0]:.6g}, {point[k, 1]:.6g}, {point[k, 2]:.6g}): the "
+            f"cutting direction is undefined there")
+
+
 def _infeasible(curve, w, ori, idx, rules):
     uv = curve.uv(w[idx])
     pt = curve.points(w[idx])
@@ -137,6 +166,7 @@ def plan_pass(curve, cutter, checker, scene, settings: PassSettings, progress=No
     """
     rules = settings.rules
     limits = settings.limits
+    _check_regular(curve)
     w = cc_parameters(curve, settings.cc_tolerance)
     accept = CL_GOUGE_FRACTION * limits.gouge
     ori = orient(curve, w, cutter, checker, scene, accept, rules, correct=settings.correct)
