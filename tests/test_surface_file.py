@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import assume, HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from camkit.errors import InputError
@@ -46,6 +46,7 @@ EXPECT = {
     "surface_zero_domain.json": "zero-length parameter domain",
     "surface_units.json": "unknown units 'cm'",
     "surface_multi_patch.json": "alpha, beta",
+    "surface_no_area.json": "the patch has no area",
 }
 KEYS = {
     "surface_unknown_key.json": "knot_u", "surface_units.json": "units",
@@ -149,7 +150,11 @@ def nets(draw):
 @given(nets(), st.lists(st.tuples(st.floats(0, 1), st.floats(0, 1)), min_size=1,
                         max_size=20))
 def test_random_nets_evaluate_inside_hull_box(data, params):
-    s = surface_from_dict(data)
+    try:
+        s = surface_from_dict(data)
+    except InputError as e:  # a net collapsed to a point or a curve is refused, rightly
+        assert "no area" in str(e)
+        assume(False)
     (u0, u1), (v0, v1) = s.domain
     t = np.array(params)
     u, v = u0 + t[:, 0] * (u1 - u0), v0 + t[:, 1] * (v1 - v0)

@@ -332,8 +332,33 @@ def surface_from_dict(data, source: str = "<dict>", *, key_prefix: str = "",
     else:
         ku = _check_knots(data["knots_u"], p, nu, src, kp + "knots_u")
         kv = _check_knots(data["knots_v"], q, nv, src, kp + "knots_v")
-    return Surface(name=name, degree=(p, q), control_points=cp, weights=w, knots_u=ku,
-                   knots_v=kv, kind=typ, units=units)
+    surface = Surface(name=name, degree=(p, q), control_points=cp, weights=w, knots_u=ku,
+                      knots_v=kv, kind=typ, units=units)
+    _check_not_collapsed(surface, src, kp + "control_points")
+    return surface
+
+
+#: Grid on which a surface must have some non-zero area element.
+AREA_GRID = 9
+#: |Su x Sv| below this fraction of (net size)^2 counts as zero.
+ZERO_AREA = 1e-12
+
+
+def _check_not_collapsed(surface, src, key):
+    """Refuse a patch whose area element vanishes everywhere (a point or a curve).
+
+    Poles and collapsed edges (as on the teapot's lid) are fine; a patch with no area at
+    all has no normal anywhere and cannot be machined.
+    """
+    (u0, u1), (v0, v1) = surface.domain
+    u, v = np.meshgrid(np.linspace(u0, u1, AREA_GRID), np.linspace(v0, v1, AREA_GRID), indexing="ij")
+    d = surface.derivatives(u, v)
+    area = np.linalg.norm(np.cross(d.su, d.sv), axis=-1)
+    size = float(np.ptp(surface.control_points.reshape(-1, 3), axis=0).max())
+    if not np.any(area > ZERO_AREA * max(size, np.finfo(float).tiny) ** 2):
+        raise InputError("the patch has no area (its control points collapse to a point or a "
+                         "curve), so it has no normal anywhere; allowed: a surface with area",
+                         source=src, key=key)
 
 
 def _model_from_dict(data, src, default_name):
