@@ -111,6 +111,25 @@ def _config(pipeline, out_dir):
     return load_pipeline(pipeline, out_dir=out_dir)
 
 
+def _check_output_dir(config):
+    """Fail before planning if the output directory cannot be written."""
+    import os
+
+    target = Path(config.output.dir)
+    key = "output.dir"
+    if target.exists() and not target.is_dir():
+        raise InputError(f"output directory {target} exists and is not a directory",
+                         source=str(config.source), key=key)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"cannot create the output directory {target}: {e.strerror}",
+                         source=str(config.source), key=key) from None
+    if not os.access(target.parent, os.W_OK):
+        raise InputError(f"the output directory {target} is not writable",
+                         source=str(config.source), key=key)
+
+
 def _check_passes(config, surface):
     op = config.operation
     (u0, u1), (v0, v1) = surface.domain
@@ -284,6 +303,8 @@ def run(pipeline, out_dir=None, progress=False, write=True):
     RunResult
     """
     config = _config(pipeline, out_dir)
+    if write:
+        _check_output_dir(config)
     surface, outcomes, skipped, stages = plan(config, progress=progress)
     if not outcomes:
         raise InfeasibleError("no pass could be machined safely: "

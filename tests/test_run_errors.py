@@ -62,3 +62,14 @@ def test_bad_surface_file_is_named(tmp_path):
     assert proc.returncode == 2
     assert "surf.json" in proc.stderr and "control_points" in proc.stderr
     assert not out.exists()
+
+
+def test_unwritable_output_dir_fails_before_planning(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    p = tmp_path / "good.yaml"
+    p.write_text(dump(GOOD))
+    proc = subprocess.run([sys.executable, "-m", "camkit", "run", str(p), "--out", str(blocker / "out")],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2
+    assert "key 'output.dir'" in proc.stderr and "round 0" not in proc.stderr
