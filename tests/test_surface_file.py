@@ -103,7 +103,7 @@ def test_yaml_and_dict_and_size_limit(tmp_path, monkeypatch):
     with pytest.raises(InputError, match="not valid YAML"):
         load_surface(f2)
     monkeypatch.setattr(surface_file, "MAX_FILE_BYTES", 100)
-    with pytest.raises(InputError, match="larger than the limit"):
+    with pytest.raises(InputError, match="surface files are limited to 100 bytes"):
         load_surface(DATA / "paper_example.json")
     with pytest.raises(InputError, match="file not found"):
         load_surface(tmp_path / "nope.json")

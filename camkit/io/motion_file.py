@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from camkit.errors import InputError, MotionError
+from camkit.io.files import read_user_text
 from camkit.io.atomic import atomic_write_text
 from camkit.io.pipeline_config import CUTTER_TYPES, DIRECTIONS, UNITS, CutterSpec
 from camkit.motion.rational_motion import RationalMotion
@@ -291,20 +292,7 @@ def read_motion(path) -> MotionFile:
     """
     path = Path(path)
     src = str(path)
-    try:
-        size = path.stat().st_size
-        if path.is_dir():
-            raise InputError("is a directory, expected a motion.json file", source=src)
-        if size > MAX_MOTION_BYTES:
-            raise InputError(f"file is {size} bytes; motion files are limited to "
-                             f"{MAX_MOTION_BYTES} bytes", source=src)
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("motion file not found", source=src) from None
-    except UnicodeDecodeError:
-        raise InputError("not a UTF-8 text file", source=src) from None
-    except OSError as e:
-        raise InputError(f"cannot read motion file: {e.strerror}", source=src) from None
+    text = read_user_text(path, "motion", MAX_MOTION_BYTES)
     try:
         doc = json.loads(text, parse_constant=_reject_constant)
     except json.JSONDecodeError as e:

@@ -45,6 +45,7 @@ from pathlib import Path
 import yaml
 
 from camkit.errors import InputError
+from camkit.io.files import read_user_text
 
 __all__ = ["CutterSpec", "OperationSpec", "OutputSpec", "PipelineConfig",
            "load_pipeline", "pipeline_from_dict", "MAX_PIPELINE_BYTES",
@@ -543,26 +544,7 @@ def load_pipeline(path, out_dir=None) -> PipelineConfig:
     """
     path = Path(path)
     src = str(path)
-    try:
-        size = path.stat().st_size
-    except FileNotFoundError:
-        raise InputError("pipeline file not found", source=src) from None
-    except OSError as e:
-        raise InputError(f"cannot read pipeline file: {e.strerror}", source=src) from None
-    if path.is_dir():
-        raise InputError("is a directory, expected a pipeline YAML file", source=src)
-    if size > MAX_PIPELINE_BYTES:
-        raise InputError(f"file is {size} bytes; pipeline files are limited to "
-                         f"{MAX_PIPELINE_BYTES} bytes", source=src)
-    try:
-        raw = path.read_bytes()
-    except OSError as e:
-        raise InputError(f"cannot read pipeline file: {e.strerror}", source=src) from None
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        line = raw[:e.start].count(b"\n") + 1
-        raise InputError("not a UTF-8 text file", source=src, line=line) from None
+    text = read_user_text(path, "pipeline", MAX_PIPELINE_BYTES)
     data, lines = _compose(text, src)
     base_dir = Path(_normpath(path.resolve().parent))
     return _build(data, _Ctx(src, lines), base_dir, out_dir, path.stem,

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from camkit.errors import InputError
+from camkit.io.files import read_user_text
 from camkit.geometry.surface import Surface
 
 __all__ = ["load_surface", "load_model", "surface_from_dict", "MAX_FILE_BYTES",
@@ -70,24 +71,7 @@ def _read(path: Path):
     if path.suffix.lower() not in _SUFFIXES:
         raise InputError(f"unsupported file extension '{path.suffix}'; allowed: "
                          + ", ".join(_SUFFIXES), source=src)
-    try:
-        size = path.stat().st_size
-    except FileNotFoundError:
-        raise InputError("file not found", source=src) from None
-    except OSError as e:
-        raise InputError(f"cannot read file: {e.strerror}", source=src) from None
-    if path.is_dir():
-        raise InputError("is a directory, expected a surface file", source=src)
-    if size > MAX_FILE_BYTES:
-        raise InputError(f"file is {size} bytes, larger than the limit of "
-                         f"{MAX_FILE_BYTES} bytes (MAX_FILE_BYTES)", source=src)
-    raw = path.read_bytes()
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        line = raw[:e.start].count(b"\n") + 1
-        raise InputError("not valid UTF-8 text (binary file?)", source=src,
-                         line=line) from None
+    text = read_user_text(path, "surface", MAX_FILE_BYTES)
     if path.suffix.lower() == ".json":
         try:
             return json.loads(text)

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from camkit.errors import InputError
+from camkit.io.files import read_user_text
 from camkit.io.atomic import atomic_write_text
 
 __all__ = ["write_apt", "read_apt", "format_goto", "AptMove", "AptProgram",
@@ -274,23 +275,7 @@ def read_apt(path) -> AptProgram:
     """
     path = Path(path)
     src = str(path)
-    try:
-        if path.is_dir():
-            raise InputError("is a directory, expected an APT file", source=src)
-        size = path.stat().st_size
-        if size > MAX_APT_BYTES:
-            raise InputError(f"file is {size} bytes; APT files are limited to "
-                             f"{MAX_APT_BYTES} bytes", source=src)
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError("APT file not found", source=src) from None
-    except OSError as e:
-        raise InputError(f"cannot read APT file: {e.strerror}", source=src) from None
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        raise InputError("not a UTF-8 text file", source=src,
-                         line=raw[:e.start].count(b"\n") + 1) from None
+    text = read_user_text(path, "APT", MAX_APT_BYTES)
     partno = units = diameter = feed = None
     rapid_next = False
     moves: list[AptMove] = []
