@@ -29,6 +29,8 @@ __all__ = ["run", "RunResult", "PassOutcome", "plan", "APT_FRACTION", "APT_CHECK
 APT_FRACTION = 0.25
 #: Samples per GOTO interval at which the written poly-line path is checked.
 APT_CHECK_SAMPLES = 2
+#: Sample spacing of the non-cutting moves (approach, retract, links), in cutter radii.
+LINK_SPACING = 0.25
 #: Reach of a pass's gouge mesh around its pass curve, in cutter radii.
 PASS_REACH = 2.5
 #: Points of the pass curve that define that band.
@@ -146,7 +148,8 @@ def plan(config, progress=False):
 
     Returns
     -------
-    surface, outcomes, skipped, stages
+    surface, outcomes, skipped, stages, links
+        ``links``: the checks of the non-cutting moves (see :func:`_check_links`).
     """
     from camkit.cutter import FlatEndCutter
     from camkit.io.surface_file import load_surface
@@ -209,7 +212,59 @@ def plan(config, progress=False):
                                     APT_CHECK_SAMPLES, len(res.check.fit_w) - 1)
         stages.add("post", t)
         outcomes.append(PassOutcome(res, x, tips, axes, apt_check, band.has_gouge_mesh))
-    return surface, tuple(outcomes), tuple(skipped), stages
+    if outcomes:
+        t = time.perf_counter()
+        links = _check_links(outcomes, scene, checker, cutter, config.output.rapid_clearance,
+                             Limits(deviation=op.tolerance, gouge=op.gouge_tolerance))
+        stages.add("post", t)
+    else:
+        links = {"moves": 0, "samples": 0, "max_intrusion": 0.0}
+    return surface, tuple(outcomes), tuple(skipped), stages, links
+
+
+def _check_links(outcomes, scene, checker, cutter, clearance, limits):
+    """Check the non-cutting moves of the APT program: approach, plunge, retract, links.
+
+    Each move is the machine's linear move (tip on the line, axis on the great circle)
+    between the points ``toolpath.apt`` writes; none may put the cutter into the part.
+
+    Raises
+    ------
+    InfeasibleError
+        Naming the first move that does.
+    """
+    from camkit.post.sampling import interpolate_tip_axis, pose_matrices
+    from camkit.verify.motion_check import check_poses
+
+    moves = []
+    for i, o in enumerate(outcomes):
+        up0, up1 = o.tips[0] + clearance * o.axes[0], o.tips[-1] + clearance * o.axes[-1]
+        moves.append((f"approach of pass {i}", up0, o.axes[0], o.tips[0], o.axes[0]))
+        moves.append((f"retract of pass {i}", o.tips[-1], o.axes[-1], up1, o.axes[-1]))
+        if i + 1 < len(outcomes):
+            n = outcomes[i + 1]
+            moves.append((f"rapid from pass {i} to pass {i + 1}", up1, o.axes[-1],
+                          n.tips[0] + clearance * n.axes[0], n.axes[0]))
+    worst, samples = 0.0, 0
+    for name, ta, aa, tb, ab in moves:
+        k = max(2, int(np.ceil(np.linalg.norm(tb - ta) / (LINK_SPACING * cutter.radius))) + 1)
+        s = np.linspace(0.0, 1.0, k)
+
+        def pose_at(si, ta=ta, aa=aa, tb=tb, ab=ab):
+            tt, ax = interpolate_tip_axis(ta, aa, tb, ab, si)
+            return pose_matrices(tt, ax)
+
+        x, checks, _ = check_poses(pose_at, s, checker, scene, cutter, limits)
+        samples += len(x)
+        depth = np.maximum(checks.gouge, checks.collision)
+        # the plunge ends on the CC point and the retract starts there: that contact is
+        # the cut itself, measured with the pass
+        worst = max(worst, float(depth.max()))
+        if depth.max() > limits.gouge:
+            raise InfeasibleError(f"the {name} in toolpath.apt would cut into the part by "
+                                  f"{depth.max():.4g} (at {100 * x[np.argmax(depth)]:.0f}% of "
+                                  f"the move); raise output.rapid_clearance")
+    return {"moves": len(moves), "samples": samples, "max_intrusion": worst}
 
 
 def _pass_summary(o):
@@ -233,7 +288,7 @@ def _pass_summary(o):
     }
 
 
-def summarise(config, outcomes, skipped, stages):
+def summarise(config, outcomes, skipped, stages, links):
     """The ``summary.json`` document (FORMATS.md section 7)."""
     op = config.operation
     return {
@@ -245,6 +300,7 @@ def summarise(config, outcomes, skipped, stages):
                        "cc_tolerance": op.cc_tolerance},
         "passes": [_pass_summary(o) for o in outcomes],
         "skipped": list(skipped),
+        "links": links,
         "timings_s": stages.as_dict(),
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
@@ -305,12 +361,12 @@ def run(pipeline, out_dir=None, progress=False, write=True):
     config = _config(pipeline, out_dir)
     if write:
         _check_output_dir(config)
-    surface, outcomes, skipped, stages = plan(config, progress=progress)
+    surface, outcomes, skipped, stages, links = plan(config, progress=progress)
     if not outcomes:
         raise InfeasibleError("no pass could be machined safely: "
                               + "; ".join(s["reason"] for s in skipped))
     target = Path(config.output.dir)
-    summary = summarise(config, outcomes, skipped, stages)
+    summary = summarise(config, outcomes, skipped, stages, links)
     if write:
         write_outputs(config, outcomes, summary, target)
     return RunResult(config, surface, outcomes, tuple(skipped), summary, target if write else None)

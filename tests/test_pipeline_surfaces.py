@@ -111,3 +111,18 @@ def test_skip_mode_lists_what_it_skipped(tmp_path):
     assert [p["at"] for p in res.summary["passes"]] == [0.1]
     assert res.summary["skipped"][0]["at"] == 0.25
     assert "collides" in res.summary["skipped"][0]["reason"]
+
+
+def test_several_passes_and_their_links(tmp_path):
+    """Two passes mirror-symmetric on the paper surface give mirror results; the approach,
+    retract and the rapid between them are checked and written."""
+    from pathlib import Path
+    cfg = {"name": "two", "surface": str(Path(__file__).resolve().parents[1] / "data" / "paper_example.json"),
+           "cutter": {"radius": R, "length": L}, "operation": {"direction": "v", "passes": [0.2, 0.8]},
+           "output": {"dir": str(tmp_path / "out")}}
+    res = camkit.run(cfg)
+    a, b = res.summary["passes"]
+    assert a["n_cl"] == b["n_cl"] and abs(a["max_gouge"] - b["max_gouge"]) < 1e-9
+    assert res.summary["links"]["moves"] == 5 and res.summary["links"]["max_intrusion"] == 0.0
+    text = (tmp_path / "out" / "toolpath.apt").read_text()
+    assert text.count("RAPID") == 4 and text.count("FEDRAT") == 2
