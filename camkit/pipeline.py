@@ -143,26 +143,32 @@ def _check_passes(config, surface):
                              source=str(config.source), key=f"operation.passes[{i}]")
 
 
-def plan(config, progress=False):
-    """Plan and verify every pass of a validated config (no files written).
+@dataclass(frozen=True, eq=False)
+class _Context:
+    """What every pass of a run shares: the surface, the cutter, the checks, the limits."""
 
-    Returns
-    -------
-    surface, outcomes, skipped, stages, links
-        ``links``: the checks of the non-cutting moves (see :func:`_check_links`).
-    """
+    config: object
+    surface: object
+    side: float
+    cutter: object
+    scene: object
+    checker: object
+    settings: object
+    apt_tol: float
+
+
+def _context(config, progress=False, stages=None):
     from camkit.cutter import FlatEndCutter
     from camkit.io.surface_file import load_surface
-    from camkit.post.sampling import machine_samples
-    from camkit.toolpath.frames import PassCurve, tool_side_sign
+    from camkit.toolpath.frames import tool_side_sign
     from camkit.toolpath.orientation import OrientationRules
-    from camkit.toolpath.plan import PassSettings, plan_pass
+    from camkit.toolpath.plan import PassSettings
     from camkit.verify.distance import SurfaceDistance
     from camkit.verify.interference import InterferenceChecker
-    from camkit.verify.motion_check import Limits, verify_polyline
+    from camkit.verify.motion_check import Limits
     from camkit.verify.scene import CollisionScene
 
-    stages = _Stages()
+    stages = stages or _Stages()
     t = time.perf_counter()
     op = config.operation
     surface = load_surface(config.surface, patch=config.patch)
@@ -175,51 +181,106 @@ def plan(config, progress=False):
     limits = Limits(deviation=op.tolerance - apt_tol, gouge=op.gouge_tolerance - apt_tol)
     side = tool_side_sign(surface, op.tool_side)
     stages.add("load", t)
-
     t = time.perf_counter()
     _say(progress, "tessellating the surface and building the collision scene")
     scene = CollisionScene.build(surface, side, limits.gouge, cutter.radius)
     checker = InterferenceChecker(SurfaceDistance(surface, side), cutter)
     stages.add("scene", t)
-
     rules = OrientationRules(op.lead, op.tilt, op.max_lead, op.max_tilt, op.lead_step,
                              op.tilt_step, op.orientation)
     settings = PassSettings(op.cc_tolerance, limits, rules, op.max_iterations,
                             op.samples_per_segment, op.end_condition)
-    outcomes, skipped = [], []
-    for at in op.passes:
-        t = time.perf_counter()
-        curve = PassCurve(surface, op.direction, float(at), side)
-        band = scene.near(curve.points(np.linspace(*curve.domain, PASS_BAND_POINTS)),
+    return _Context(config, surface, side, cutter, scene, checker, settings, apt_tol)
+
+
+def _plan_one(ctx, at, progress=False):
+    """Plan, verify and sample one pass: ``(PassOutcome or skipped dict, stage times)``."""
+    from camkit.post.sampling import machine_samples
+    from camkit.toolpath.frames import PassCurve
+    from camkit.toolpath.plan import plan_pass
+    from camkit.verify.motion_check import Limits, verify_polyline
+
+    op, cutter = ctx.config.operation, ctx.cutter
+    times = {}
+    t = time.perf_counter()
+    curve = PassCurve(ctx.surface, op.direction, float(at), ctx.side)
+    band = ctx.scene.near(curve.points(np.linspace(*curve.domain, PASS_BAND_POINTS)),
                           PASS_REACH * cutter.radius)
-        try:
-            res = plan_pass(curve, cutter, checker, band, settings,
-                            progress=(lambda m: _say(progress, m)) if progress else None)
-        except InfeasibleError as e:
-            if op.on_infeasible != "skip":
-                raise
-            skipped.append({"direction": op.direction, "at": float(at), "reason": str(e)})
-            _say(progress, f"skipped: {e}")
-            stages.add("plan", t)
-            continue
-        stages.add("plan", t)
-        t = time.perf_counter()
-        x = machine_samples(res.motion, cutter.radius, apt_tol)
-        tips, axes = res.motion.tip_axis(x)
-        axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
-        apt_limits = Limits(deviation=op.tolerance, gouge=op.gouge_tolerance)
-        apt_check = verify_polyline(tips, axes, curve, checker, band, cutter, apt_limits,
-                                    APT_CHECK_SAMPLES, len(res.check.fit_w) - 1)
-        stages.add("post", t)
-        outcomes.append(PassOutcome(res, x, tips, axes, apt_check, band.has_gouge_mesh))
+    try:
+        res = plan_pass(curve, cutter, ctx.checker, band, ctx.settings,
+                        progress=(lambda m: _say(progress, m)) if progress else None)
+    except InfeasibleError as e:
+        if op.on_infeasible != "skip":
+            raise
+        _say(progress, f"skipped: {e}")
+        times["plan"] = time.perf_counter() - t
+        return {"direction": op.direction, "at": float(at), "reason": str(e)}, times
+    times["plan"] = time.perf_counter() - t
+    t = time.perf_counter()
+    x = machine_samples(res.motion, cutter.radius, ctx.apt_tol)
+    tips, axes = res.motion.tip_axis(x)
+    axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
+    apt_limits = Limits(deviation=op.tolerance, gouge=op.gouge_tolerance)
+    apt_check = verify_polyline(tips, axes, curve, ctx.checker, band, cutter, apt_limits,
+                                APT_CHECK_SAMPLES, len(res.check.fit_w) - 1)
+    times["post"] = time.perf_counter() - t
+    return PassOutcome(res, x, tips, axes, apt_check, band.has_gouge_mesh), times
+
+
+#: Per worker process: the context of the config it planned last (FCL objects cannot be
+#: pickled, so each worker builds its own scene once per config).
+_WORKER_CONTEXT = {}
+
+
+def _plan_job(config, at):
+    """One pass in a worker process (executor / Dask task)."""
+    ctx = _WORKER_CONTEXT.get("ctx")
+    if ctx is None or ctx.config != config:
+        ctx = _context(config)
+        _WORKER_CONTEXT["ctx"] = ctx
+    return _plan_one(ctx, at)
+
+
+def plan(config, progress=False, executor=None):
+    """Plan and verify every pass of a validated config (no files written).
+
+    Parameters
+    ----------
+    config : PipelineConfig
+    progress : bool
+    executor : concurrent.futures.Executor or dask.distributed.Client, optional
+        Plans the passes as tasks (``executor.submit``), each worker building its own
+        scene; default: in this process, one after the other.
+
+    Returns
+    -------
+    surface, outcomes, skipped, stages, links
+        ``links``: the checks of the non-cutting moves (see :func:`_check_links`).
+    """
+    from camkit.verify.motion_check import Limits
+
+    stages = _Stages()
+    ctx = _context(config, progress, stages)
+    op = config.operation
+    if executor is None:
+        results = [_plan_one(ctx, at, progress) for at in op.passes]
+    else:
+        futures = [executor.submit(_plan_job, config, float(at)) for at in op.passes]
+        results = [f.result() for f in futures]
+    outcomes, skipped = [], []
+    for item, times in results:
+        for k, v in times.items():
+            stages.times[k] = stages.times.get(k, 0.0) + v
+        (outcomes if isinstance(item, PassOutcome) else skipped).append(item)
     if outcomes:
         t = time.perf_counter()
-        links = _check_links(outcomes, scene, checker, cutter, config.output.rapid_clearance,
+        links = _check_links(outcomes, ctx.scene, ctx.checker, ctx.cutter,
+                             config.output.rapid_clearance,
                              Limits(deviation=op.tolerance, gouge=op.gouge_tolerance))
         stages.add("post", t)
     else:
         links = {"moves": 0, "samples": 0, "max_intrusion": 0.0}
-    return surface, tuple(outcomes), tuple(skipped), stages, links
+    return ctx.surface, tuple(outcomes), tuple(skipped), stages, links
 
 
 def _check_links(outcomes, scene, checker, cutter, clearance, limits):
@@ -340,7 +401,7 @@ def write_outputs(config, outcomes, summary, out_dir):
         (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
 
 
-def run(pipeline, out_dir=None, progress=False, write=True):
+def run(pipeline, out_dir=None, progress=False, write=True, executor=None):
     """Run a pipeline: plan, verify, and write its outputs.
 
     Parameters
@@ -353,6 +414,8 @@ def run(pipeline, out_dir=None, progress=False, write=True):
         Progress lines on stderr.
     write : bool
         ``False`` plans and verifies without writing any file.
+    executor : concurrent.futures.Executor or dask.distributed.Client, optional
+        Runs the passes as parallel tasks (see :func:`plan`); results are the same.
 
     Returns
     -------
@@ -361,7 +424,7 @@ def run(pipeline, out_dir=None, progress=False, write=True):
     config = _config(pipeline, out_dir)
     if write:
         _check_output_dir(config)
-    surface, outcomes, skipped, stages, links = plan(config, progress=progress)
+    surface, outcomes, skipped, stages, links = plan(config, progress=progress, executor=executor)
     if not outcomes:
         raise InfeasibleError("no pass could be machined safely: "
                               + "; ".join(s["reason"] for s in skipped))

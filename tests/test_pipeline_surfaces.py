@@ -126,3 +126,15 @@ def test_several_passes_and_their_links(tmp_path):
     assert res.summary["links"]["moves"] == 5 and res.summary["links"]["max_intrusion"] == 0.0
     text = (tmp_path / "out" / "toolpath.apt").read_text()
     assert text.count("RAPID") == 4 and text.count("FEDRAT") == 2
+
+
+def test_passes_as_parallel_tasks_give_the_same_result(tmp_path):
+    from concurrent.futures import ProcessPoolExecutor
+    cfg = pipeline(tmp_path, surfaces.saddle(), 0.3)
+    cfg["operation"]["passes"] = [0.3, 0.6]
+    serial = camkit.run(cfg, write=False)
+    with ProcessPoolExecutor(2) as ex:
+        parallel = camkit.run(cfg, write=False, executor=ex)
+    for a, b in zip(serial.passes, parallel.passes):
+        assert np.array_equal(a.result.motion.control, b.result.motion.control)
+        assert np.array_equal(a.tips, b.tips)
