@@ -18,7 +18,8 @@ Keys (``*`` = required)::
                     tool_side auto|+normal|-normal; orientation search|curvature;
                     max_iterations int in [1, 1000]; samples_per_segment int in
                     [4, 4096]; at most 100000 passes;
-                    on_infeasible error|skip; end_condition bessel|natural
+                    on_infeasible error|skip; end_condition bessel|natural;
+                    smooth_postures bool
     output:         dir (relative to the pipeline file; default out/<name>);
                     report bool; feedrate > 0; rapid_clearance > 0 (model units)
 
@@ -77,7 +78,8 @@ CUTTER_KEYS = ("type", "radius", "length")
 OPERATION_KEYS = ("strategy", "direction", "passes", "cc_tolerance", "tolerance",
                   "gouge_tolerance", "lead", "tilt", "max_lead", "max_tilt", "lead_step",
                   "tilt_step", "tool_side", "orientation", "max_iterations",
-                  "samples_per_segment", "on_infeasible", "end_condition")
+                  "samples_per_segment", "on_infeasible", "end_condition",
+                  "smooth_postures")
 OUTPUT_KEYS = ("dir", "report", "feedrate", "rapid_clearance")
 
 
@@ -119,6 +121,7 @@ class OperationSpec:
     samples_per_segment: int = 16
     on_infeasible: str = "error"
     end_condition: str = "bessel"
+    smooth_postures: bool = False
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -451,7 +454,8 @@ def _operation(ctx: _Ctx, data) -> OperationSpec:
                                         low=MIN_SAMPLES_PER_SEGMENT,
                                         high=MAX_SAMPLES_PER_SEGMENT),
         on_infeasible=pick("on_infeasible", ON_INFEASIBLE),
-        end_condition=pick("end_condition", END_CONDITIONS))
+        end_condition=pick("end_condition", END_CONDITIONS),
+        smooth_postures=ctx.boolean(d, sec, "smooth_postures", _OP["smooth_postures"]))
 
 
 def _output(ctx: _Ctx, data, name: str, base_dir: Path, out_dir) -> OutputSpec:

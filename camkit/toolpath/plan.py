@@ -53,6 +53,7 @@ class PassSettings:
     samples_per_segment: int = 32
     end_condition: str = "bessel"
     correct: bool = True        # False: keep the default posture (paper Fig. 8a)
+    smooth: bool = False        # spread stronger postures to neighbours (see _smooth)
 
 
 @dataclass(frozen=True, eq=False)
@@ -174,7 +175,7 @@ def plan_pass(curve, cutter, checker, scene, settings: PassSettings, progress=No
     if settings.correct and not ori.feasible.all():
         raise _infeasible(curve, w, ori, int(np.flatnonzero(~ori.feasible)[0]), rules)
     lead, tilt, poses = ori.lead, ori.tilt, ori.poses
-    if settings.correct:
+    if settings.correct and settings.smooth:
         lead, tilt, poses = _smooth(curve, w, lead, tilt, poses, cutter, checker, scene, accept)
     rounds = []
     for it in range(settings.max_iterations + 1):
@@ -206,7 +207,8 @@ def plan_pass(curve, cutter, checker, scene, settings: PassSettings, progress=No
         lead = np.concatenate([lead, new_lead])[order]
         tilt = np.concatenate([tilt, new_tilt])[order]
         poses = np.concatenate([poses, new_poses])[order]
-        lead, tilt, poses = _smooth(curve, w, lead, tilt, poses, cutter, checker, scene, accept)
+        if settings.smooth:
+            lead, tilt, poses = _smooth(curve, w, lead, tilt, poses, cutter, checker, scene, accept)
     origin, _ = local_frames(curve, w)
     return PassResult(curve.direction, float(curve.at), w, curve.uv(w), origin, lead, tilt,
                       dqm.align_signs(poses), motion, check, tuple(rounds), initial_w, g0, c0)
@@ -239,10 +241,11 @@ SMOOTH_DEG = 0.5
 def _smooth(curve, w, lead, tilt, poses, cutter, checker, scene, accept):
     """Spread stronger postures to neighbouring CLs where the checks allow it.
 
-    The first feasible posture of each CC point can jump between neighbours (e.g. where a
-    wall ends); a C2 spline through such a jump rings. A CL whose neighbour is turned
-    further from the default (larger ``lead + |tilt|``) takes that neighbour's posture
-    when it passes the same checks, so postures change only where the geometry forces it.
+    The first feasible posture of each CC point (the paper's rule, the default) can jump
+    between neighbours; a C2 spline through such a jump rings. With
+    ``operation.smooth_postures`` a CL whose neighbour is turned further from the default
+    (larger ``lead + |tilt|``) takes that neighbour's posture when it passes the same
+    checks: fewer CLs and calmer rotary axes, at the price of a lead larger than needed.
     """
     lead, tilt, poses = lead.copy(), tilt.copy(), poses.copy()
     idx = np.arange(len(w))

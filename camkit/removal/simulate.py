@@ -1,0 +1,433 @@
+"""Swept-volume material removal with manifold3d.
+
+The cutter (a flat-end cylinder of radius ``r``) is swept along each pass as the convex
+hulls of consecutive poses, the hulls are unioned and subtracted from the stock. What
+keeps it fast (``bench/removal.py`` has the figures):
+
+- **only the reaching part of the cutter**: the cutter is modelled as a slab of height
+  ``reach`` above the tip (the part that can touch the design surface's band), not the
+  full length (``reach=None`` picks it from the poses and the stock; it never exceeds
+  ``length``);
+- **coarser hulls where the motion is smooth**: consecutive poses are merged while every
+  dropped pose stays within ``coarsen_tol`` of the machine interpolation (tip lerp, axis
+  slerp) between the kept ones (rim displacement ``|dtip| + max(r, reach) |daxis|``);
+- **culling**: hulls that miss the stock's bounding box are skipped;
+- **spatial tiles**: the hulls are binned into tiles of the stock's plan view
+  (``tiles`` x ``tiles``); each tile unions its own hulls and subtracts them from its part
+  of the stock, in ``processes`` worker processes (manifold3d objects cannot be
+  pickled, so workers get and return arrays); the machined tiles are then glued.
+
+Resolution (how far the simulated removal can differ from the exact swept volume of the
+poses' machine interpolation):
+
+- circle facets: the polygon is **circumscribed** about the circle (vertex radius
+  ``r / cos(pi/n)``), so it contains the true disc and over-cuts by at most
+  ``r (1/cos(pi/n) - 1)`` radially (0.36 um per mm of radius at n = 64; 0.00036 for
+  ``r = 0.3``); the hull of two posed discs contains both discs;
+- coarsening: the dropped poses lie within ``coarsen_tol`` of the hull's interpolation,
+  so removal may be short by at most ``coarsen_tol``;
+- the pairwise hull over-cuts by the sagitta of the axis rotation between poses,
+  ``max(r, reach) * dphi^2 / 8`` (reported as ``hull_sagitta``);
+- manifold3d computes in double precision; meshes are exported as float64 (STL files
+  are float32: ~1e-7 relative, i.e. 5e-7 at 5 mm from the origin).
+
+:attr:`SimulationResult.resolution` is the sum ``facet + coarsen_tol + hull_sagitta``.
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["SimulationResult", "machine", "cutter_slab_points", "coarsen_poses",
+           "DEFAULT_SEGMENTS"]
+
+#: Facets per circle of the cutter polygon.
+DEFAULT_SEGMENTS = 64
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """The machined stock and how it was obtained.
+
+    Attributes
+    ----------
+    machined : manifold3d.Manifold
+        Stock minus the swept cutter.
+    vertices, faces : ndarray
+        The machined stock as arrays (float64 vertices).
+    n_poses : int
+        Poses given (all passes).
+    n_hulls : int
+        Hulls built after coarsening and culling.
+    n_culled : int
+        Hulls skipped because they miss the stock.
+    reach : float
+        Largest height of the cutter slab above the tip.
+    segments : int
+        Facets per circle.
+    facet_error, coarsen_tol, hull_sagitta, resolution : float
+        The resolution budget (see the module doc).
+    tiles, processes : int
+    timings_s : dict
+        ``coarsen``, ``hulls``, ``union_subtract``, ``glue``, ``total``.
+    removed_volume : float
+    """
+
+    machined: object
+    vertices: np.ndarray
+    faces: np.ndarray
+    n_poses: int
+    n_hulls: int
+    n_culled: int
+    reach: float
+    segments: int
+    facet_error: float
+    coarsen_tol: float
+    hull_sagitta: float
+    resolution: float
+    tiles: int
+    processes: int
+    timings_s: dict = field(default_factory=dict)
+    removed_volume: float = 0.0
+
+    @property
+    def mesh(self):
+        """The machined stock as a ``trimesh.Trimesh``."""
+        import trimesh
+
+        return trimesh.Trimesh(vertices=self.vertices, faces=self.faces, process=False)
+
+
+def _unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _perp_frames(axes):
+    """Two unit vectors perpendicular to each axis (a continuous choice per pass)."""
+    ref = np.where(np.abs(axes[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    e1 = _unit(np.cross(axes, ref))
+    e2 = np.cross(axes, e1)
+    return e1, e2
+
+
+def cutter_slab_points(tips, axes, radius, reach, segments=DEFAULT_SEGMENTS):
+    """Vertices ``(n, 2*segments, 3)`` of the circumscribed cutter slab at each pose:
+    the bottom polygon at the tip and the top polygon ``reach`` (scalar or ``(n,)``)
+    up the axis."""
+    tips = np.asarray(tips, float)
+    axes = _unit(np.asarray(axes, float))
+    e1, e2 = _perp_frames(axes)
+    theta = 2.0 * np.pi * (np.arange(segments) + 0.5) / segments
+    rr = radius / math.cos(math.pi / segments)
+    ring = rr * (np.cos(theta)[None, :, None] * e1[:, None, :]
+                 + np.sin(theta)[None, :, None] * e2[:, None, :])
+    bottom = tips[:, None, :] + ring
+    reach = np.broadcast_to(np.asarray(reach, float), (len(tips),))
+    top = bottom + reach[:, None, None] * axes[:, None, :]
+    return np.concatenate([bottom, top], axis=1)
+
+
+def _slerp(a, b, s):
+    from camkit.post.sampling import interpolate_tip_axis
+
+    return interpolate_tip_axis(np.zeros_like(a), a, np.zeros_like(b), b, s)[1]
+
+
+def _span_error(tips, axes, i, j, lever):
+    """Largest rim displacement of poses ``i < k < j`` from the machine interpolation."""
+    if j - i < 2:
+        return 0.0
+    k = np.arange(i + 1, j)
+    ti, tj = tips[i], tips[j]
+    # parameter by arc length of the tips (what a machine does at constant feed)
+    seg = np.linalg.norm(np.diff(tips[i:j + 1], axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    total = cum[-1]
+    s = (cum[1:-1] / total) if total > 1e-15 else (k - i) / (j - i)
+    tl = (1 - s)[:, None] * ti + s[:, None] * tj
+    al = _slerp(np.broadcast_to(axes[i], (len(k), 3)), np.broadcast_to(axes[j], (len(k), 3)), s)
+    err = np.linalg.norm(tips[k] - tl, axis=1) + lever * np.linalg.norm(axes[k] - al, axis=1)
+    return float(err.max())
+
+
+def coarsen_poses(tips, axes, tol, lever, max_span=4096):
+    """Indices of the poses to keep: greedy, as long a span as stays within ``tol``
+    (doubling then bisection on the span length)."""
+    n = len(tips)
+    if n <= 2 or tol <= 0:
+        return np.arange(n)
+    keep = [0]
+    i = 0
+    while i < n - 1:
+        step = 1
+        while i + 2 * step < n and 2 * step <= max_span and \
+                _span_error(tips, axes, i, i + 2 * step, lever) <= tol:
+            step *= 2
+        lo, hi = i + step, min(i + 2 * step, n - 1, i + max_span)
+        # lo is admissible; bisect for the largest admissible j in (lo, hi]
+        while hi > lo:
+            mid = (lo + hi + 1) // 2
+            if _span_error(tips, axes, i, mid, lever) <= tol:
+                lo = mid
+            else:
+                hi = mid - 1
+        keep.append(lo)
+        i = lo
+    return np.asarray(keep)
+
+
+def _as_passes(tips, axes):
+    if isinstance(tips, np.ndarray) and tips.ndim == 2:
+        return [(np.asarray(tips, float), _unit(np.asarray(axes, float)))]
+    return [(np.asarray(t, float), _unit(np.asarray(a, float))) for t, a in zip(tips, axes)]
+
+
+def _surface_reach(tips, axes, radius, length, points, band):
+    """Per pose: the height above the tip of the highest design-surface sample (plus
+    ``band``) that lies within ``radius + band`` of the axis and within the cutter's
+    length (0 if none)."""
+    n = len(tips)
+    out = np.zeros(n)
+    chunk = max(1, int(4e6 // max(len(points), 1)))
+    for i in range(0, n, chunk):
+        t, a = tips[i:i + chunk], axes[i:i + chunk]
+        d = points[None, :, :] - t[:, None, :]
+        h = np.einsum("pkc,pc->pk", d, a)
+        rho2 = np.einsum("pkc,pkc->pk", d, d) - h * h
+        ok = (rho2 <= (radius + band) ** 2) & (h >= -band) & (h <= length)
+        out[i:i + chunk] = np.where(ok, h + band, 0.0).max(axis=1)
+    return out
+
+
+def _stock_reach(tips, axes, radius, length, stock_mesh, rim=8):
+    """Per pose: the highest exit of the stock along rays up the axis from the centre
+    and ``rim`` points of the bottom circle (``length`` if a ray is still inside)."""
+    n = len(tips)
+    e1, e2 = _perp_frames(axes)
+    th = 2 * np.pi * np.arange(rim) / rim
+    offs = np.concatenate([np.zeros((n, 1, 3)),
+                           radius * (np.cos(th)[None, :, None] * e1[:, None]
+                                     + np.sin(th)[None, :, None] * e2[:, None])], axis=1)
+    orig = (tips[:, None, :] + offs).reshape(-1, 3)
+    dirs = np.repeat(axes, rim + 1, axis=0)
+    locs, ray_idx, _ = stock_mesh.ray.intersects_location(orig, dirs, multiple_hits=True)
+    best = np.zeros(len(orig))
+    if len(ray_idx):
+        dist = np.einsum("kc,kc->k", locs - orig[ray_idx], dirs[ray_idx])
+        np.maximum.at(best, ray_idx, np.clip(dist, 0.0, length))
+    return best.reshape(n, rim + 1).max(axis=1)
+
+
+def _pose_reach(passes, radius, length, surface, band, stock_mesh):
+    """Slab height per pose: enough to cover the design surface's band and the stock
+    above the footprint; neighbours' maxima (so a hull covers both ends), capped at
+    ``length``."""
+    pts, spacing = None, 0.0
+    if surface is not None:
+        (u0, u1), (v0, v1) = surface.domain
+        g = 81
+        uu, vv = np.meshgrid(np.linspace(u0, u1, g), np.linspace(v0, v1, g), indexing="ij")
+        grid = surface.evaluate(uu.ravel(), vv.ravel()).reshape(g, g, 3)
+        pts = grid.reshape(-1, 3)
+        spacing = float(max(np.linalg.norm(np.diff(grid, axis=0), axis=2).max(),
+                            np.linalg.norm(np.diff(grid, axis=1), axis=2).max()))
+    out = []
+    for t, a in passes:
+        r = np.zeros(len(t))
+        if pts is not None:
+            r = np.maximum(r, _surface_reach(t, a, radius, length, pts, band + spacing))
+        if stock_mesh is not None:
+            r = np.maximum(r, _stock_reach(t, a, radius, length, stock_mesh))
+        r = r + band + spacing
+        if len(r) > 1:
+            r = np.maximum(r, np.maximum(np.r_[r[1:], r[-1]], np.r_[r[0], r[:-1]]))
+        out.append(np.clip(r, min(length, 10 * band + 1e-6), length))
+    return out
+
+
+def _tile_job(args):
+    """Worker: union the hulls of one tile and subtract them from the tile's stock."""
+    import manifold3d as m3d
+
+    from camkit.removal._mesh import check_manifold, manifold_arrays, to_manifold
+
+    stock_v, stock_f, box, hull_pts = args
+    stock = to_manifold(stock_v, stock_f, "stock", merge=False)
+    if box is not None:
+        lo, hi = box
+        cube = m3d.Manifold.cube(tuple(hi - lo)).translate(tuple(lo))
+        stock = stock ^ cube
+    if len(hull_pts):
+        hulls = [m3d.Manifold.hull_points(p) for p in hull_pts]
+        swept = m3d.Manifold.batch_boolean(hulls, m3d.OpType.Add)
+        out = stock - swept
+    else:
+        out = stock
+    out.num_tri()
+    check_manifold(out, "machined tile")
+    return manifold_arrays(out)
+
+
+def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
+            segments=DEFAULT_SEGMENTS, reach=None, coarsen_tol=None, tiles=None,
+            processes=None, progress=False, label="simulate"):
+    """Cut ``stock`` with a flat-end cutter moving through the poses.
+
+    Parameters
+    ----------
+    stock : manifold3d.Manifold
+    tips, axes : (n, 3) array_like, or lists of them (one per pass; no hull joins two
+        passes)
+        Tip (centre of the flat bottom) and tool axis of each pose; consecutive poses
+        are joined the way a machine moves between GOTOs.
+    radius, length : float
+        The cutter.
+    surface : camkit Surface, optional
+        The design surface: with it the automatic ``reach`` covers its ``band``.
+    band : float, optional
+        Half-width of the comparison band (default ``radius / 10``).
+    segments : int, optional
+        Facets per circle (circumscribed polygon).
+    reach : float or (n,) array, optional
+        Height of the cutter slab above the tip. Default: per pose, enough to cover the
+        design surface's band (if ``surface`` is given) and the stock over the cutter's
+        footprint (rays up the axis), plus a margin; at most ``length``.
+    coarsen_tol : float, optional
+        Pose-merging tolerance on the bottom rim (default ``radius * 3e-4``; 0
+        disables).
+    tiles : int, optional
+        Tiles per side of the plan-view grid (default: 1 below 2,000 hulls, else 2).
+    processes : int, optional
+        Worker processes for the tiles (default ``min(tiles^2, cpu count)``; 1 runs in
+        this process).
+    progress : bool, optional
+        Progress on stderr.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    import manifold3d as m3d
+
+    from camkit.progress import Progress
+    from camkit.removal._mesh import check_manifold, manifold_arrays, to_manifold, to_trimesh
+
+    t0 = time.perf_counter()
+    radius, length = float(radius), float(length)
+    if not (radius > 0 and length > 0):
+        raise ValueError("radius and length must be positive")
+    check_manifold(stock, "stock")
+    if stock.is_empty():
+        raise ValueError("stock is empty")
+    passes = [(t, a) for t, a in _as_passes(tips, axes) if len(t)]
+    n_poses = sum(len(t) for t, _ in passes)
+    bb = np.asarray(stock.bounding_box(), float)
+    lo, hi = bb[:3], bb[3:]
+    if band is None:
+        band = radius / 10.0
+    band = float(band)
+    lever = radius
+    if coarsen_tol is None:
+        coarsen_tol = radius * 3e-4
+    coarsen_tol = float(coarsen_tol)
+
+    # 1. coarsen
+    kept = []
+    with Progress(len(passes), f"{label}: coarsen {n_poses} poses", enabled=progress) as bar:
+        for t, a in passes:
+            idx = coarsen_poses(t, a, coarsen_tol, lever) if coarsen_tol > 0 else np.arange(len(t))
+            kept.append((t[idx], a[idx]))
+            bar.update()
+    if reach is None:
+        stock_mesh = to_trimesh(stock)
+        reaches = _pose_reach(kept, radius, length, surface, band, stock_mesh)
+    else:
+        reaches = [np.minimum(np.broadcast_to(np.asarray(reach, float), (len(t),)), length)
+                   for t, _ in kept] if np.ndim(reach) == 0 else None
+        if reaches is None:  # per-pose reach given for the uncoarsened poses
+            raise ValueError("a per-pose reach needs coarsen_tol=0")
+    t1 = time.perf_counter()
+
+    # 2. hull point sets (one per consecutive pair; a single pose is its own slab)
+    pts_list, sagitta = [], 0.0
+    for (t, a), rch in zip(kept, reaches):
+        pts = cutter_slab_points(t, a, radius, rch, segments)
+        if len(t) == 1:
+            pts_list.append(pts[0])
+            continue
+        cosang = np.clip(np.sum(a[1:] * a[:-1], axis=1), -1, 1)
+        dphi = np.arccos(cosang)
+        sagitta = max(sagitta, float(max(radius, rch.max()) * np.max(dphi) ** 2 / 8.0))
+        pair = np.concatenate([pts[:-1], pts[1:]], axis=1)
+        pts_list.extend(pair)
+    pts_all = np.asarray(pts_list) if pts_list else np.zeros((0, 2 * segments, 3))
+    hmin, hmax = pts_all.min(axis=1), pts_all.max(axis=1)
+    hit = np.all(hmax >= lo, axis=1) & np.all(hmin <= hi, axis=1)
+    n_culled = int(np.count_nonzero(~hit))
+    pts_all, hmin, hmax = pts_all[hit], hmin[hit], hmax[hit]
+    n_hulls = len(pts_all)
+    t2 = time.perf_counter()
+
+    # 3. tiles over the plan view (x, y of the stock box)
+    if tiles is None:
+        tiles = 1 if n_hulls < 2000 else 2
+    tiles = max(1, int(tiles))
+    sv, sf = manifold_arrays(stock)
+    jobs = []
+    if tiles == 1:
+        jobs.append((sv, sf, None, list(pts_all)))
+    else:
+        pad = 1e-3 * float(np.max(hi - lo))
+        xs = np.linspace(lo[0] - pad, hi[0] + pad, tiles + 1)
+        ys = np.linspace(lo[1] - pad, hi[1] + pad, tiles + 1)
+        for ix in range(tiles):
+            for iy in range(tiles):
+                tlo = np.array([xs[ix], ys[iy], lo[2] - pad])
+                thi = np.array([xs[ix + 1], ys[iy + 1], hi[2] + pad])
+                sel = np.all(hmax >= tlo, axis=1) & np.all(hmin <= thi, axis=1)
+                jobs.append((sv, sf, (tlo, thi), list(pts_all[sel])))
+    if processes is None:
+        processes = min(len(jobs), os.cpu_count() or 1)
+    processes = max(1, int(processes))
+    results = []
+    with Progress(len(jobs), f"{label}: union and subtract {n_hulls} hulls in "
+                             f"{len(jobs)} tile(s)", enabled=progress) as bar:
+        if processes == 1 or len(jobs) == 1:
+            for job in jobs:
+                results.append(_tile_job(job))
+                bar.update()
+        else:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            ctx = mp.get_context("spawn" if os.name == "nt" else "fork")
+            with ProcessPoolExecutor(max_workers=processes, mp_context=ctx) as pool:
+                for r in pool.map(_tile_job, jobs):
+                    results.append(r)
+                    bar.update()
+    t3 = time.perf_counter()
+
+    # 4. glue the tiles
+    if len(results) == 1:
+        machined = to_manifold(*results[0], what="machined stock", merge=False)
+    else:
+        parts = [to_manifold(v, f, "machined tile", merge=False) for v, f in results if len(f)]
+        machined = m3d.Manifold.batch_boolean(parts, m3d.OpType.Add) if parts else m3d.Manifold()
+    machined.num_tri()
+    check_manifold(machined, "machined stock")
+    v, f = manifold_arrays(machined)
+    t4 = time.perf_counter()
+    facet = radius * (1.0 / math.cos(math.pi / segments) - 1.0)
+    return SimulationResult(
+        machined=machined, vertices=v, faces=f, n_poses=n_poses, n_hulls=n_hulls,
+        n_culled=n_culled,
+        reach=float(max((float(r.max()) for r in reaches if len(r)), default=0.0)), segments=int(segments), facet_error=facet,
+        coarsen_tol=coarsen_tol, hull_sagitta=sagitta,
+        resolution=facet + coarsen_tol + sagitta, tiles=tiles, processes=processes,
+        timings_s={"coarsen": t1 - t0, "hulls": t2 - t1, "union_subtract": t3 - t2,
+                   "glue": t4 - t3, "total": t4 - t0},
+        removed_volume=float(stock.volume() - machined.volume()))

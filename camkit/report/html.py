@@ -1,0 +1,334 @@
+"""A self-contained HTML report of a material-removal verification.
+
+Figures are rendered with matplotlib's Agg backend and embedded as base64 PNGs, so
+``report.html`` opens anywhere without its directory. Next to it: ``machined.stl`` (the
+simulated machined stock) and ``deviation.ply`` (the design surface as a grid mesh with
+vertex colours from the deviation map; colours survive PLY, not STL).
+"""
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["write_report", "PassView", "deviation_colors", "pass_profiles"]
+
+
+class PassView(dict):
+    """What the report shows of one pass (a dict with these keys):
+
+    ``name`` (str), ``tips``, ``axes`` ((m, 3) poses, the GOTOs or the motion's samples),
+    optional ``pose_gouge`` ((m,) gouge per pose from the program's own checks; > 0 is a
+    gouge), ``before`` (``{"points": (k, 3) CC points, "gouge": (k,)}``: the default
+    posture's gouge before correction, paper Fig. 8a) and ``fit_h`` (``(x, h)`` material
+    left along the pass from the exact swept surface).
+    """
+
+
+def _png(fig) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _cmap_norm(dmap):
+    from matplotlib.colors import TwoSlopeNorm
+
+    lim = dmap.band
+    return "coolwarm_r", TwoSlopeNorm(vmin=-lim, vcenter=0.0, vmax=lim)
+
+
+def deviation_colors(dmap):
+    """RGBA uint8 per grid point (red = gouge, blue = material left, grey = not
+    covered)."""
+    import matplotlib
+
+    name, norm = _cmap_norm(dmap)
+    cmap = matplotlib.colormaps[name]
+    d = dmap.deviation
+    rgba = cmap(norm(np.nan_to_num(d, nan=0.0)))
+    rgba[np.isnan(d)] = (0.6, 0.6, 0.6, 1.0)
+    return (rgba * 255).astype(np.uint8)
+
+
+def _grid_mesh(dmap):
+    import trimesh
+
+    nu, nv = dmap.shape
+    idx = np.arange(nu * nv).reshape(nu, nv)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
+                            np.stack([a, c, d], -1).reshape(-1, 3)])
+    return trimesh.Trimesh(vertices=dmap.points, faces=faces,
+                           vertex_colors=deviation_colors(dmap), process=False)
+
+
+def pass_profiles(dmap, passes):
+    """Per pass: for each pose, min and max in-band deviation of the grid points whose
+    nearest pose it is: ``[(min (m,), max (m,)), ...]`` (NaN where none)."""
+    from scipy.spatial import cKDTree
+
+    tips = np.concatenate([np.asarray(p["tips"], float) for p in passes]) if passes else np.zeros((0, 3))
+    if len(tips) == 0:
+        return []
+    owner = np.concatenate([np.full(len(p["tips"]), i) for i, p in enumerate(passes)])
+    local = np.concatenate([np.arange(len(p["tips"])) for p in passes])
+    sel = np.nonzero(dmap.in_band | (np.nan_to_num(dmap.deviation) < 0))[0]
+    out = [(np.full(len(p["tips"]), np.nan), np.full(len(p["tips"]), np.nan)) for p in passes]
+    if len(sel) == 0:
+        return out
+    _, j = cKDTree(tips).query(dmap.points[sel])
+    for k, jj in zip(sel, j):
+        lo, hi = out[owner[jj]]
+        d = dmap.deviation[k]
+        i = local[jj]
+        lo[i] = d if np.isnan(lo[i]) else min(lo[i], d)
+        hi[i] = d if np.isnan(hi[i]) else max(hi[i], d)
+    return out
+
+
+def _fig_path(surface, passes, dmap, radius):
+    import matplotlib.pyplot as plt
+
+    (u0, u1), (v0, v1) = surface.domain
+    g = 41
+    uu, vv = np.meshgrid(np.linspace(u0, u1, g), np.linspace(v0, v1, g), indexing="ij")
+    P = surface.evaluate(uu.ravel(), vv.ravel()).reshape(g, g, 3)
+    has_before = any(p.get("before") is not None for p in passes)
+    ncol = 2 if has_before else 1
+    fig = plt.figure(figsize=(7.5 * ncol, 6))
+    titles = (["before correction: CC points, default posture (red = gouges)",
+               "after correction: tool path and postures (red = gouge)"] if has_before
+              else ["tool path and postures (red = gouge found)"])
+    tol = dmap.gouge_tolerance
+    for c in range(ncol):
+        ax = fig.add_subplot(1, ncol, c + 1, projection="3d")
+        ax.plot_surface(P[..., 0], P[..., 1], P[..., 2], color="0.85", alpha=0.55,
+                        linewidth=0, antialiased=False, shade=True)
+        for p in passes:
+            tips, axes = np.asarray(p["tips"], float), np.asarray(p["axes"], float)
+            if c == 0 and has_before:
+                b = p.get("before")
+                if b is None:
+                    continue
+                pts, gg = np.asarray(b["points"]), np.asarray(b["gouge"])
+                bad = gg > tol
+                ax.scatter(*pts[~bad].T, c="tab:green", s=18, depthshade=False)
+                ax.scatter(*pts[bad].T, c="red", s=30, depthshade=False)
+                continue
+            ax.plot(*tips.T, color="k", lw=1.0)
+            pg = p.get("pose_gouge")
+            bad = (np.asarray(pg) > tol) if pg is not None else np.zeros(len(tips), bool)
+            step = max(1, len(tips) // 40)
+            for i in list(range(0, len(tips), step)) + list(np.nonzero(bad)[0]):
+                top = tips[i] + 4 * radius * axes[i]
+                ax.plot(*np.stack([tips[i], top]).T, color="red" if bad[i] else "tab:blue",
+                        lw=1.6 if bad[i] else 0.8)
+        if dmap.worst is not None and c == ncol - 1:
+            ax.scatter(*np.asarray(dmap.worst["point"])[:, None], c="magenta", s=80,
+                       marker="*", depthshade=False)
+        ax.set_title(titles[c], fontsize=9)
+        ax.set_xlabel("x"); ax.set_ylabel("y"); ax.set_zlabel("z")
+        ax.view_init(elev=35, azim=-60)
+    return _png(fig)
+
+
+def _fig_map(dmap):
+    import matplotlib.pyplot as plt
+
+    name, norm = _cmap_norm(dmap)
+    nu, nv = dmap.shape
+    uv = dmap.uv.reshape(nu, nv, 2)
+    d = dmap.deviation.reshape(nu, nv)
+    fig, axs = plt.subplots(1, 2, figsize=(13, 5.2))
+    im = axs[0].pcolormesh(uv[..., 1], uv[..., 0], np.ma.masked_invalid(d), cmap=name,
+                           norm=norm, shading="auto")
+    axs[0].set_xlabel("v"); axs[0].set_ylabel("u")
+    axs[0].set_title("signed deviation on the design surface (u, v)\n"
+                     "red = gouge, blue = material left, clipped at the band")
+    for r in dmap.gouge_regions[:10]:
+        axs[0].plot(r["uv"][1], r["uv"][0], "k*", ms=10)
+    fig.colorbar(im, ax=axs[0], label="deviation")
+    P = dmap.points.reshape(nu, nv, 3)
+    im2 = axs[1].pcolormesh(P[..., 0], P[..., 1], np.ma.masked_invalid(d), cmap=name,
+                            norm=norm, shading="auto")
+    axs[1].set_aspect("equal")
+    axs[1].set_xlabel("x"); axs[1].set_ylabel("y")
+    axs[1].set_title("the same, plan view (x, y)")
+    fig.colorbar(im2, ax=axs[1], label="deviation")
+    return _png(fig)
+
+
+def _fig_hist(dmap):
+    import matplotlib.pyplot as plt
+
+    counts, edges = dmap.histogram
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    centers = 0.5 * (edges[1:] + edges[:-1])
+    colors = ["red" if c < -dmap.gouge_tolerance else
+              ("tab:orange" if c > dmap.tolerance else "tab:blue") for c in centers]
+    ax.bar(centers, counts, width=np.diff(edges), color=colors, edgecolor="none")
+    ax.axvline(-dmap.gouge_tolerance, color="red", ls="--", lw=1, label="-gouge_tolerance")
+    ax.axvline(dmap.tolerance, color="tab:orange", ls="--", lw=1, label="tolerance")
+    ax.set_yscale("log")
+    ax.set_xlabel("signed deviation (in band)")
+    ax.set_ylabel("grid points")
+    ax.legend(fontsize=8)
+    ax.set_title(f"histogram of {int(counts.sum())} in-band points")
+    return _png(fig)
+
+
+def _fig_pass(dmap, p, prof, tol):
+    import matplotlib.pyplot as plt
+
+    lo, hi = prof
+    tips = np.asarray(p["tips"], float)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(tips, axis=0), axis=1))])
+    fig, ax = plt.subplots(figsize=(8, 3.2))
+    ax.fill_between(s, lo, hi, color="tab:blue", alpha=0.3, step="mid",
+                    label="machined stock: min..max deviation near the pose")
+    ax.plot(s, lo, color="tab:blue", lw=0.8)
+    if p.get("pose_gouge") is not None:
+        ax.plot(s, -np.asarray(p["pose_gouge"], float), color="red", lw=0.8,
+                label="program's own check: -gouge per pose")
+    if p.get("fit_h") is not None:
+        x, h = p["fit_h"]
+        x = np.asarray(x, float)
+        sx = np.interp(np.linspace(0, 1, len(x)), np.linspace(0, 1, len(s)), s)
+        ax.plot(sx, h, color="tab:green", lw=0.8, label="exact swept surface: material left")
+    ax.axhline(-tol, color="red", ls="--", lw=0.8)
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.set_xlabel("arc length of the tip path")
+    ax.set_ylabel("deviation")
+    ax.set_title(p.get("name", "pass"))
+    ax.legend(fontsize=7, loc="upper right")
+    return _png(fig)
+
+
+def _table(rows):
+    out = ["<table>"]
+    for k, v in rows:
+        if isinstance(v, float):
+            v = f"{v:.6g}"
+        elif isinstance(v, (dict, list)):
+            v = json.dumps(v, default=float)
+        out.append(f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>")
+    out.append("</table>")
+    return "\n".join(out)
+
+
+_CSS = """body{font-family:sans-serif;max-width:1250px;margin:1em auto;color:#222}
+h1{font-size:1.5em}h2{font-size:1.15em;border-bottom:1px solid #ccc;margin-top:1.5em}
+table{border-collapse:collapse;font-size:.85em}th,td{border:1px solid #ddd;padding:2px 8px;
+text-align:left}th{background:#f4f4f4}img{max-width:100%}.bad{color:#b00;font-weight:bold}
+.ok{color:#070;font-weight:bold}"""
+
+
+def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=None,
+                 radius=None, title="camkit material-removal verification",
+                 progress=False):
+    """Write ``report.html`` (+ ``machined.stl``, ``deviation.ply``) into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : path
+        An existing directory (e.g. the temporary one of ``atomic_output_dir``); each
+        file is written atomically.
+    surface : Surface
+    passes : list of PassView / dict
+        See :class:`PassView`.
+    deviation_map : camkit.removal.compare.DeviationMap
+    summary : dict
+        Shown as a table (the ``verify.json`` or ``summary.json`` content).
+    machined : SimulationResult or trimesh.Trimesh, optional
+        Written as ``machined.stl``.
+    radius : float, optional
+        Cutter radius (posture drawing scale).
+
+    Returns
+    -------
+    Path
+        The ``report.html`` path.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    from camkit.io.atomic import atomic_write_bytes, atomic_write_text
+    from camkit.progress import Progress
+
+    out_dir = Path(out_dir)
+    dm = deviation_map
+    radius = float(radius or 0.1)
+    with Progress(4 + len(passes), "report: figures", enabled=progress) as bar:
+        fig_path = _fig_path(surface, passes, dm, radius); bar.update()
+        fig_map = _fig_map(dm); bar.update()
+        fig_hist = _fig_hist(dm); bar.update()
+        profs = pass_profiles(dm, passes)
+        figs_pass = []
+        for p, prof in zip(passes, profs):
+            figs_pass.append(_fig_pass(dm, p, prof, dm.gouge_tolerance)); bar.update()
+        ply = _grid_mesh(dm).export(file_type="ply")
+        atomic_write_bytes(out_dir / "deviation.ply", ply if isinstance(ply, bytes) else ply.encode())
+        if machined is not None:
+            import trimesh
+
+            mesh = machined if isinstance(machined, trimesh.Trimesh) else machined.mesh
+            atomic_write_bytes(out_dir / "machined.stl", mesh.export(file_type="stl"))
+        bar.update()
+    st = dm.stats
+    ok = st["gouge_points"] == 0
+    verdict = (f'<p class="ok">No grid point gouged beyond gouge_tolerance '
+               f'{dm.gouge_tolerance:g}.</p>' if ok else
+               f'<p class="bad">{st["gouge_points"]} grid points gouged beyond '
+               f'gouge_tolerance {dm.gouge_tolerance:g}; deepest {st["max_gouge"]:.4g} at '
+               f'{[round(x, 4) for x in dm.worst["point"]]}.</p>')
+    regions = "".join(
+        f"<tr><td>{i + 1}</td><td>{r['n_points']}</td><td>{r['depth']:.5g}</td>"
+        f"<td>{[round(x, 4) for x in r['point']]}</td><td>{[round(x, 4) for x in r['uv']]}</td>"
+        f"<td>{[round(x, 3) for x in r['uv_min']]} .. {[round(x, 3) for x in r['uv_max']]}</td></tr>"
+        for i, r in enumerate(dm.gouge_regions[:20]))
+    excess = "".join(
+        f"<tr><td>{i + 1}</td><td>{r['n_points']}</td><td>{r['depth']:.5g}</td>"
+        f"<td>{[round(x, 4) for x in r['point']]}</td></tr>"
+        for i, r in enumerate(dm.excess_regions[:10]))
+    flat = [(k, v) for k, v in summary.items() if not isinstance(v, (dict, list))]
+    nested = [(k, v) for k, v in summary.items() if isinstance(v, (dict, list))]
+    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
+             f"</title><style>{_CSS}</style></head><body>",
+             f"<h1>{html.escape(title)}</h1>", verdict,
+             "<h2>Summary</h2>", _table(flat),
+             "<h2>Deviation statistics (machined stock vs design, along the normal)</h2>",
+             _table(list(st.items())),
+             "<h2>Tool path and cutter postures</h2>",
+             f"<img alt='tool path' src='data:image/png;base64,{fig_path}'>",
+             "<h2>Deviation colour map</h2>",
+             f"<img alt='deviation map' src='data:image/png;base64,{fig_map}'>",
+             "<h2>Histogram</h2>",
+             f"<img alt='histogram' src='data:image/png;base64,{fig_hist}'>",
+             "<h2>Gouge regions (beyond gouge_tolerance)</h2>",
+             ("<table><tr><th>#</th><th>points</th><th>depth</th><th>deepest at</th>"
+              f"<th>uv</th><th>uv extent</th></tr>{regions}</table>" if regions else
+              "<p>none</p>"),
+             "<h2>Material left beyond tolerance (in band)</h2>",
+             ("<table><tr><th>#</th><th>points</th><th>max</th><th>at</th></tr>"
+              f"{excess}</table>" if excess else "<p>none</p>"),
+             "<h2>Per pass</h2>"]
+    for p, f in zip(passes, figs_pass):
+        parts.append(f"<h3>{html.escape(str(p.get('name', 'pass')))}</h3>"
+                     f"<img alt='pass' src='data:image/png;base64,{f}'>")
+    parts.append("<h2>Details</h2>")
+    for k, v in nested:
+        parts.append(f"<h3>{html.escape(str(k))}</h3><pre>"
+                     f"{html.escape(json.dumps(v, indent=1, default=float))}</pre>")
+    parts.append("<p>Files: machined.stl (simulated machined stock), deviation.ply "
+                 "(design surface coloured by deviation).</p></body></html>")
+    path = out_dir / "report.html"
+    atomic_write_text(path, "\n".join(parts))
+    return path
