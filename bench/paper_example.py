@@ -4,7 +4,8 @@ Run by hand: ``python bench/paper_example.py``. For tolerances 0.01, 0.001 and 0
 (gouge tolerance a tenth of each) it plans the pass twice with the same CC-point and
 orientation logic and the same checker: once as camkit's rational motion, once as a
 conventional path (linear interpolation between CLs, CLs added where the checks fail),
-and prints how many CLs each needs.
+and prints how many CLs each needs, with the paper's posture rule and with smoothed
+postures (both paths alike). A negative count means the linear path did not converge.
 """
 import copy
 import time
@@ -19,6 +20,7 @@ from camkit.geometry import dualquat as dq
 from camkit.toolpath.cc_points import cc_parameters
 from camkit.toolpath.frames import PassCurve, tool_side_sign
 from camkit.toolpath.orientation import OrientationRules, check_postures, orient
+from camkit.toolpath.plan import _smooth
 from camkit.verify.distance import SurfaceDistance
 from camkit.verify.interference import InterferenceChecker
 from camkit.verify.motion_check import Limits, verify_polyline
@@ -29,14 +31,14 @@ PIPELINE = ROOT / "pipelines" / "paper_example.yaml"
 MAX_ROUNDS = 40
 
 
-def config(tol):
+def config(tol, smooth):
     cfg = yaml.safe_load(PIPELINE.read_text())
     cfg["surface"] = str(ROOT / "data" / "paper_example.json")
-    cfg["operation"].update(tolerance=tol, gouge_tolerance=tol / 10)
+    cfg["operation"].update(tolerance=tol, gouge_tolerance=tol / 10, smooth_postures=smooth)
     return cfg
 
 
-def linear_path(tol, rules):
+def linear_path(tol, rules, smooth):
     """CL count of a conventional path: GOTOs at the CLs, refined until the checks pass."""
     s = camkit.load_surface(ROOT / "data" / "paper_example.json")
     side = tool_side_sign(s)
@@ -50,6 +52,9 @@ def linear_path(tol, rules):
     w = cc_parameters(curve, 0.05)
     ori = orient(curve, w, cutter, checker, scene, accept, rules)
     lead, tilt, poses = ori.lead, ori.tilt, ori.poses
+    smoothing = (lambda *a: _smooth(curve, *a, cutter, checker, scene, accept)) if smooth else None
+    if smoothing:
+        lead, tilt, poses = smoothing(w, lead, tilt, poses)
     for _ in range(MAX_ROUNDS):
         m = dq.dq_to_matrix(poses)
         check = verify_polyline(m[:, :3, 3], m[:, :3, 2], curve, checker, scene, cutter, limits,
@@ -70,6 +75,8 @@ def linear_path(tol, rules):
         lead = np.concatenate([lead, nl])[order]
         tilt = np.concatenate([tilt, nt])[order]
         poses = np.concatenate([poses, p])[order]
+        if smoothing:
+            lead, tilt, poses = smoothing(w, lead, tilt, poses)
     return -len(w)  # did not converge
 
 
@@ -84,15 +91,18 @@ def main():
           f"{p['max_gouge']:.2e}, max deviation {p['max_deviation']:.2e}, {p['collisions']} collisions; "
           f"APT {p['apt']['n_goto']} GOTOs, max gouge {p['apt']['max_gouge']:.2e}")
     rules = OrientationRules()
-    print("tolerance  gouge_tol  rational_CLs  linear_CLs  ratio  time_rational  time_linear")
-    for tol in (0.01, 0.001, 0.0001):
-        t = time.perf_counter()
-        r = camkit.run(config(tol), write=False).summary["passes"][0]["n_cl"]
-        tr = time.perf_counter() - t
-        t = time.perf_counter()
-        lin = linear_path(tol, rules)
-        tl = time.perf_counter() - t
-        print(f"{tol:9.4f}  {tol / 10:9.5f}  {r:12d}  {lin:10d}  {abs(lin) / r:5.1f}  {tr:11.1f} s  {tl:9.1f} s")
+    for smooth in (True, False):
+        print(f"postures: {'smoothed (operation.smooth_postures, the default)' if smooth else 'first feasible per CL (the paper)'}")
+        print("tolerance  gouge_tol  rational_CLs  linear_CLs  ratio  time_rational  time_linear")
+        for tol in (0.01, 0.001, 0.0001):
+            t = time.perf_counter()
+            r = camkit.run(config(tol, smooth), write=False).summary["passes"][0]["n_cl"]
+            tr = time.perf_counter() - t
+            t = time.perf_counter()
+            lin = linear_path(tol, rules, smooth)
+            tl = time.perf_counter() - t
+            print(f"{tol:9.4f}  {tol / 10:9.5f}  {r:12d}  {lin:10d}  {abs(lin) / r:5.1f}  "
+                  f"{tr:11.1f} s  {tl:9.1f} s")
 
 
 if __name__ == "__main__":

@@ -4,6 +4,9 @@
 
     camkit --version
     camkit run PIPELINE.yaml [--out DIR] [--quiet]
+    camkit verify --surface S.json --apt FILE.apt --radius R --length L
+                  [--stock box|offset|FILE.stl] [--margin M] [--gouge-tolerance G]
+                  [--tolerance T] [--band B] [--out DIR] [--quiet]
 
 Exit status
 -----------
@@ -61,6 +64,34 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true",
                      help="no progress output and no summary line (errors still go to "
                           "stderr)")
+    ver = sub.add_parser(
+        "verify", help="simulate an APT program and compare the machined stock with the "
+                       "design surface",
+        description="Cut a stock with the flat-end cutter along the GOTOs of an APT file "
+                    "(from any CAM system), compare the machined stock with the design "
+                    "surface along its normal, and write report.html, verify.json, "
+                    "machined.stl and deviation.ply into the output directory.")
+    ver.add_argument("--surface", required=True, metavar="S.json", help="the surface file")
+    ver.add_argument("--apt", required=True, metavar="FILE.apt", help="the APT program")
+    ver.add_argument("--radius", required=True, type=float, metavar="R",
+                     help="cutter radius")
+    ver.add_argument("--length", required=True, type=float, metavar="L",
+                     help="cutter length")
+    ver.add_argument("--stock", default="offset", metavar="box|offset|FILE.stl",
+                     help="stock: the part offset by --margin (default), the surface's "
+                          "bounding box grown by --margin, or a closed STL solid")
+    ver.add_argument("--margin", type=float, default=None, metavar="M",
+                     help="offset thickness (default R/6) or box margin (default R)")
+    ver.add_argument("--gouge-tolerance", type=float, default=0.001, metavar="G",
+                     help="gouge limit (default 0.001)")
+    ver.add_argument("--tolerance", type=float, default=0.01, metavar="T",
+                     help="material-left limit (default 0.01)")
+    ver.add_argument("--band", type=float, default=None, metavar="B",
+                     help="half-width of the comparison band (default max(10 T, 20 G), "
+                          "at most R/3)")
+    ver.add_argument("--out", metavar="DIR", default="verify_out",
+                     help="output directory (default ./verify_out)")
+    ver.add_argument("--quiet", action="store_true", help="no progress and no summary line")
     return parser
 
 
@@ -112,6 +143,24 @@ def _cmd_run(args, state: _State) -> int:
     return EXIT_OK
 
 
+def _cmd_verify(args, state: _State) -> int:
+    state.out_dir = Path(args.out)
+    from camkit.report.verify_apt import verify_apt
+
+    res = verify_apt(args.surface, args.apt, args.radius, args.length, stock=args.stock,
+                     out_dir=args.out, gouge_tolerance=args.gouge_tolerance,
+                     tolerance=args.tolerance, margin=args.margin, band=args.band,
+                     progress=not args.quiet)
+    if not args.quiet:
+        worst = res.get("worst")
+        where = (f", deepest {worst['depth']:.4g} at "
+                 f"({', '.join(f'{x:.4f}' for x in worst['point'])})" if worst else "")
+        print(f"{PROG}: verify {Path(args.apt).name}: max gouge {res['max_gouge']:.4g}, "
+              f"{res['gouge_points']} points gouged beyond {args.gouge_tolerance:g}{where} "
+              f"-> {args.out} ({res['timings_s']['total']:.2f} s)", flush=True)
+    return EXIT_OK
+
+
 def _write_log(state: _State, text: str) -> Path | None:
     candidates = []
     if state.out_dir is not None:
@@ -152,6 +201,8 @@ def main(argv=None) -> int:
     try:
         if args.command == "run":
             return _cmd_run(args, state)
+        if args.command == "verify":
+            return _cmd_verify(args, state)
         parser.error(f"unknown command {args.command!r}")  # pragma: no cover
     except CamkitError as e:
         _eprint(f"{PROG}: error: {_one_line(e)}")

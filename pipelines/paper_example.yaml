@@ -15,5 +15,6 @@ operation:
   tilt: 0
   max_lead: 60
   tool_side: auto
+  smooth_postures: false  # the paper's rule: each CL takes its own first feasible posture
 output:
   dir: ../out/paper_example

@@ -110,7 +110,8 @@ def test_smoothed_postures_are_uniform_and_safe(tmp_path):
            "cutter": {"radius": R, "length": L},
            "operation": {"direction": "v", "passes": [0.3], "smooth_postures": True},
            "output": {"dir": str(tmp_path / "out")}}
-    plain = camkit.run(dict(cfg, operation={"direction": "v", "passes": [0.3]}), write=False)
+    plain = camkit.run(dict(cfg, operation={"direction": "v", "passes": [0.3], "smooth_postures": False}),
+                       write=False)
     smooth = camkit.run(cfg)
     lp, ls = plain.passes[0].result.lead, smooth.passes[0].result.lead
     assert np.ptp(ls) < np.ptp(lp)                               # calmer postures

@@ -121,7 +121,7 @@ class OperationSpec:
     samples_per_segment: int = 16
     on_infeasible: str = "error"
     end_condition: str = "bessel"
-    smooth_postures: bool = False
+    smooth_postures: bool = True
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -308,6 +308,14 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
              _table(list(st.items())),
              "<h2>Tool path and cutter postures</h2>",
              f"<img alt='tool path' src='data:image/png;base64,{fig_path}'>",
+             ("<p>Left: before correction, the initial CC points coloured by the gouge of "
+              "the default posture (red = gouges, paper Fig. 8). Right: after correction, "
+              "the tool path with cutter postures, red where the program's own checks "
+              "still found a gouge (paper Fig. 9); the star marks the deepest gouge of the "
+              "simulation.</p>" if any(p.get("before") is not None for p in passes) else
+              "<p>The tool path with cutter postures; red where the simulation found a "
+              "gouge within a cutter radius of the pose; the star marks the deepest "
+              "gouge.</p>"),
              "<h2>Deviation colour map</h2>",
              f"<img alt='deviation map' src='data:image/png;base64,{fig_map}'>",
              "<h2>Histogram</h2>",

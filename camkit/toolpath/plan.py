@@ -53,7 +53,7 @@ class PassSettings:
     samples_per_segment: int = 32
     end_condition: str = "bessel"
     correct: bool = True        # False: keep the default posture (paper Fig. 8a)
-    smooth: bool = False        # spread stronger postures to neighbours (see _smooth)
+    smooth: bool = True         # spread stronger postures to neighbours (see _smooth)
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,0 +1,292 @@
+"""``camkit verify``: simulate an APT program (any CAM system's) on a stock, compare the
+machined stock with the design surface, write ``report.html`` and ``verify.json``.
+
+Also :func:`report_run`, the same report for a :class:`camkit.pipeline.RunResult`
+(``output.report: true``), with the program's own before/after-correction checks.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+from camkit.errors import InputError
+
+__all__ = ["verify_apt", "report_run", "make_stock", "simulate_and_compare",
+           "VERIFY_FORMAT"]
+
+VERIFY_FORMAT = "camkit.verify/1"
+
+
+def _positive(name, value):
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number, got {value!r}", source="argument",
+                         key=name) from None
+    if not (x > 0 and math.isfinite(x)):
+        raise InputError(f"{name} must be a positive number, got {value!r}",
+                         source="argument", key=name)
+    return x
+
+
+def make_stock(surface, side, stock, margin, radius):
+    """``stock``: ``None``/``"offset"`` (the part offset by ``margin``, default
+    ``radius / 6``), ``"box"`` (bounds + ``margin``, default ``radius``), or an STL
+    path. Returns ``(Manifold, description dict)``."""
+    from camkit.removal.stock import box_stock, offset_stock, stl_stock
+
+    kind = "offset" if stock in (None, "offset") else ("box" if stock == "box" else "stl")
+    if kind == "offset":
+        m = radius / 6.0 if margin is None else _positive("margin", margin)
+        return offset_stock(surface, side, m), {"kind": "offset", "thickness": m}
+    if kind == "box":
+        m = radius if margin is None else float(margin)
+        return box_stock(surface, m), {"kind": "box", "margin": m}
+    return stl_stock(stock), {"kind": "stl", "path": str(stock)}
+
+
+def simulate_and_compare(surface, side, stock, passes, radius, length, *, band,
+                         gouge_tolerance, tolerance, grid=201, progress=False, **sim):
+    """Machine ``stock`` along ``passes`` ([(tips, axes), ...]) and compare.
+
+    Returns ``(SimulationResult, DeviationMap)``.
+    """
+    from camkit.removal._mesh import to_trimesh
+    from camkit.removal.compare import deviation_map
+    from camkit.removal.simulate import machine
+
+    sim_res = machine(stock, [t for t, _ in passes], [a for _, a in passes], radius, length,
+                      surface=surface, band=band, progress=progress, **sim)
+    dmap = deviation_map(sim_res.mesh, surface, side, n=grid, band=band,
+                         gouge_tolerance=gouge_tolerance, tolerance=tolerance,
+                         stock_mesh=to_trimesh(stock), progress=progress)
+    return sim_res, dmap
+
+
+def _sim_dict(sim):
+    return {"n_poses": sim.n_poses, "n_hulls": sim.n_hulls, "n_culled": sim.n_culled,
+            "reach": sim.reach, "segments": sim.segments, "facet_error": sim.facet_error,
+            "coarsen_tol": sim.coarsen_tol, "hull_sagitta": sim.hull_sagitta,
+            "resolution": sim.resolution, "tiles": sim.tiles, "processes": sim.processes,
+            "removed_volume": sim.removed_volume,
+            "timings_s": {k: round(v, 4) for k, v in sim.timings_s.items()}}
+
+
+def _worst_location(dmap, passes, moves=None):
+    """The worst gouge with the nearest pose (pass, index, APT line)."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    if dmap.worst is None:
+        return None
+    w = dict(dmap.worst)
+    tips = np.concatenate([t for t, _ in passes])
+    owner = np.concatenate([np.full(len(t), i) for i, (t, _) in enumerate(passes)])
+    local = np.concatenate([np.arange(len(t)) for t, _ in passes])
+    _, j = cKDTree(tips).query(w["point"])
+    w["pass"] = int(owner[j])
+    w["goto_index"] = int(local[j])
+    if moves is not None:
+        w["apt_line"] = int(moves[w["pass"]][w["goto_index"]].line)
+    return w
+
+
+def _pose_gouge(dmap, tips, radius):
+    """Per pose: the deepest gouge of the grid points within ``radius`` of its tip."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    g = np.zeros(len(tips))
+    bad = np.nonzero(np.nan_to_num(dmap.deviation) < -dmap.gouge_tolerance)[0]
+    if len(bad) == 0:
+        return g
+    tree = cKDTree(dmap.points[bad])
+    for i, lst in enumerate(tree.query_ball_point(tips, radius * 1.05)):
+        if lst:
+            g[i] = float(-dmap.deviation[bad[lst]].min())
+    return g
+
+
+def verify_apt(surface_path, apt_path, radius, length, stock=None, out_dir=None,
+               gouge_tolerance=0.001, tolerance=0.01, margin=None, band=None, grid=201,
+               progress=False, **sim):
+    """Verify an APT program against a design surface by material-removal simulation.
+
+    Parameters
+    ----------
+    surface_path : path or dict
+        The surface file (FORMATS.md).
+    apt_path : path
+        The APT program (GOTO/x,y,z,i,j,k; RAPID moves are not cut).
+    radius, length : float
+        The flat-end cutter.
+    stock : None, "offset", "box" or an STL path
+        The stock (default: the part offset by ``margin``).
+    out_dir : path, optional
+        If given, ``report.html``, ``verify.json``, ``machined.stl`` and
+        ``deviation.ply`` are written there atomically (all or nothing).
+    gouge_tolerance, tolerance : float
+    margin : float, optional
+        Offset thickness / box margin.
+    band : float, optional
+        Comparison band (default ``max(10 tolerance, 20 gouge_tolerance)``, at most
+        ``radius / 3``).
+    grid : int
+        Deviation grid points per parameter direction.
+
+    Returns
+    -------
+    dict
+        The ``verify.json`` content: ``max_gouge``, ``max_excess``, ``gouge_points``,
+        ``worst`` (``depth, point, uv, pass, goto_index, apt_line``), ``stats``,
+        ``gouge_regions``, ``simulation``, ...
+    """
+    import numpy as np
+
+    from camkit.geometry import surface as _s  # noqa: F401 - fail early on a bad install
+    from camkit.io.atomic import atomic_output_dir, atomic_write_text
+    from camkit.post.apt import read_apt
+    from camkit.toolpath.frames import tool_side_sign
+
+    t0 = time.perf_counter()
+    radius = _positive("radius", radius)
+    length = _positive("length", length)
+    gouge_tolerance = _positive("gouge-tolerance", gouge_tolerance)
+    tolerance = _positive("tolerance", tolerance)
+    for name, p in (("surface", surface_path), ("apt", apt_path)):
+        if not isinstance(p, dict) and not Path(p).is_file():
+            raise InputError(f"{name} file not found", source=str(p))
+    import camkit
+
+    surface = camkit.load_surface(surface_path)
+    program = read_apt(apt_path)
+    passes = [(t, a) for t, a in program.pass_arrays() if len(t)]
+    if not passes:
+        raise InputError("the APT program has no cutting GOTO", source=str(apt_path))
+    side = tool_side_sign(surface, "auto")
+    if band is None:
+        band = min(max(10.0 * tolerance, 20.0 * gouge_tolerance), radius / 3.0)
+    band = _positive("band", band)
+    stock_m, stock_desc = make_stock(surface, side, stock, margin, radius)
+    sim_res, dmap = simulate_and_compare(surface, side, stock_m, passes, radius, length,
+                                         band=band, gouge_tolerance=gouge_tolerance,
+                                         tolerance=tolerance, grid=grid,
+                                         progress=progress, **sim)
+    moves = [p for p in program.passes if len(p)]
+    st = dmap.stats
+    result = {
+        "format": VERIFY_FORMAT,
+        "surface": str(surface_path) if not isinstance(surface_path, dict) else "<dict>",
+        "apt": str(apt_path),
+        "cutter": {"radius": radius, "length": length},
+        "units": program.units,
+        "stock": stock_desc,
+        "gouge_tolerance": gouge_tolerance, "tolerance": tolerance, "band": band,
+        "grid": list(dmap.shape),
+        "n_passes": len(passes), "n_goto": int(sum(len(t) for t, _ in passes)),
+        "max_gouge": st["max_gouge"], "max_excess": st["max_excess"],
+        "gouge_points": st["gouge_points"], "excess_points": st["excess_points"],
+        "worst": _worst_location(dmap, passes, moves),
+        "resolution": sim_res.resolution,
+        "stats": st,
+        "gouge_regions": dmap.gouge_regions[:50],
+        "excess_regions": dmap.excess_regions[:50],
+        "simulation": _sim_dict(sim_res),
+    }
+    result["timings_s"] = {"total": round(time.perf_counter() - t0, 4)}
+    if out_dir is not None:
+        from camkit.report.html import write_report
+
+        views = []
+        for i, (t, a) in enumerate(passes):
+            views.append({"name": f"pass {i + 1} ({len(t)} GOTOs)", "tips": t, "axes": a,
+                          "pose_gouge": _pose_gouge(dmap, t, radius)})
+        summary = {k: v for k, v in result.items()
+                   if k not in ("stats", "gouge_regions", "excess_regions")}
+        with atomic_output_dir(out_dir) as tmp:
+            write_report(tmp, surface, views, dmap, summary, machined=sim_res,
+                         radius=radius, title=f"camkit verify: {Path(str(apt_path)).name}",
+                         progress=progress)
+            result["timings_s"]["total"] = round(time.perf_counter() - t0, 4)
+            atomic_write_text(Path(tmp) / "verify.json",
+                              json.dumps(result, indent=1, default=float) + "\n")
+    del np
+    return result
+
+
+def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=201,
+               progress=False, **sim):
+    """The report for camkit's own run (``output.report: true``).
+
+    Simulates the APT GOTOs of every pass, compares, and writes ``report.html``,
+    ``machined.stl``, ``deviation.ply`` and ``verify.json`` into ``out_dir`` (default
+    ``result.out_dir``/``config.output.dir``), each file atomically. The path figure
+    shows the default posture's gouge at the initial CC points (before correction,
+    paper Fig. 8a) next to the corrected motion's per-pose gouge (Fig. 9).
+
+    Returns
+    -------
+    dict
+        The ``verify.json`` content.
+    """
+    import numpy as np
+
+    from camkit.io.atomic import atomic_write_text
+    from camkit.report.html import write_report
+    from camkit.toolpath.frames import tool_side_sign
+
+    cfg = result.config
+    radius, length = float(cfg.cutter.radius), float(cfg.cutter.length)
+    gt, tol = float(cfg.operation.gouge_tolerance), float(cfg.operation.tolerance)
+    surface = result.surface
+    side = tool_side_sign(surface, getattr(cfg.operation, "tool_side", "auto"))
+    if band is None:
+        band = min(max(10.0 * tol, 20.0 * gt), radius / 3.0)
+    stock_m, stock_desc = make_stock(surface, side, stock, margin, radius)
+    passes = [(np.asarray(p.tips, float), np.asarray(p.axes, float)) for p in result.passes]
+    sim_res, dmap = simulate_and_compare(surface, side, stock_m, passes, radius, length,
+                                         band=band, gouge_tolerance=gt, tolerance=tol,
+                                         grid=grid, progress=progress, **sim)
+    views = []
+    for i, p in enumerate(result.passes):
+        r = p.result
+        v = {"name": f"pass {i + 1}: {r.direction} = {r.at}", "tips": p.tips, "axes": p.axes}
+        try:
+            w0 = np.asarray(r.initial_w, float)
+            at = np.full(len(w0), float(r.at))
+            uu, vv = (at, w0) if r.direction == "v" else (w0, at)
+            v["before"] = {"points": surface.evaluate(uu, vv),
+                           "gouge": np.asarray(r.initial_default_gouge, float)}
+        except Exception:  # noqa: BLE001 - the figure is optional
+            v["before"] = None
+        try:
+            chk = r.check
+            tips_x, _ = r.motion.tip_axis(np.asarray(chk.x, float))
+            g = np.asarray(chk.checks.gouge, float)
+            from scipy.spatial import cKDTree
+
+            _, j = cKDTree(tips_x).query(np.asarray(p.tips, float))
+            v["pose_gouge"] = g[j]
+            v["fit_h"] = (np.asarray(chk.fit_w, float), np.asarray(chk.fit_h, float))
+        except Exception:  # noqa: BLE001
+            v["pose_gouge"] = _pose_gouge(dmap, p.tips, radius)
+        views.append(v)
+    st = dmap.stats
+    out = {"format": VERIFY_FORMAT, "source": "camkit run", "stock": stock_desc,
+           "cutter": {"radius": radius, "length": length}, "gouge_tolerance": gt,
+           "tolerance": tol, "band": band, "grid": list(dmap.shape),
+           "max_gouge": st["max_gouge"], "max_excess": st["max_excess"],
+           "gouge_points": st["gouge_points"], "excess_points": st["excess_points"],
+           "worst": _worst_location(dmap, passes), "resolution": sim_res.resolution,
+           "stats": st, "gouge_regions": dmap.gouge_regions[:50],
+           "simulation": _sim_dict(sim_res)}
+    target = Path(out_dir or getattr(result, "out_dir", None) or cfg.output.dir)
+    target.mkdir(parents=True, exist_ok=True)
+    summary = {k: v for k, v in out.items() if k not in ("stats", "gouge_regions")}
+    summary["passes"] = (getattr(result, "summary", None) or {}).get("passes", [])
+    write_report(target, surface, views, dmap, summary, machined=sim_res, radius=radius,
+                 title=f"camkit run: {getattr(cfg, 'name', '')}", progress=progress)
+    atomic_write_text(target / "verify.json", json.dumps(out, indent=1, default=float) + "\n")
+    return out

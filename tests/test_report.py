@@ -1,0 +1,67 @@
+"""The HTML report: self-contained, with the outputs beside it, and a real headless
+browser screenshot of it (skipped without Chromium)."""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import camkit
+
+ROOT = Path(__file__).resolve().parents[1]
+PIPELINE = ROOT / "pipelines" / "paper_example.yaml"
+
+
+@pytest.fixture(scope="module")
+def run_report(tmp_path_factory):
+    from camkit.report.verify_apt import report_run
+
+    out = tmp_path_factory.mktemp("report")
+    result = camkit.run(str(PIPELINE), write=False, progress=False)
+    res = report_run(result, out_dir=out)
+    return out, res
+
+
+def test_report_is_self_contained(run_report):
+    out, res = run_report
+    html = (out / "report.html").read_text()
+    assert html.count("data:image/png;base64,") >= 4     # path, map, histogram, pass
+    assert not re.search(r"""src=["'](?!data:)""", html)  # nothing loaded from outside
+    assert "before correction" in html and "after correction" in html
+    assert res["gouge_points"] == 0
+    import trimesh
+
+    ply = trimesh.load(out / "deviation.ply", process=False)
+    assert ply.visual.vertex_colors.shape[0] == len(ply.vertices)
+    stl = trimesh.load(out / "machined.stl")
+    assert stl.is_watertight
+
+
+def _chromium():
+    for c in (os.environ.get("CHROMIUM"), "/usr/bin/chromium", shutil.which("chromium")):
+        if c and Path(c).exists():
+            return c
+    return None
+
+
+@pytest.mark.skipif(_chromium() is None, reason="chromium not installed")
+def test_screenshot_in_headless_chromium(run_report, tmp_path):
+    out, _ = run_report
+    png = tmp_path / "report.png"
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "screenshot_report.py"),
+                           str(out / "report.html"), str(png)],
+                          capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stderr
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 50_000
+    from PIL import Image
+
+    img = Image.open(png).convert("RGB")
+    assert img.size == (1280, 2400)
+    colors = img.resize((64, 120)).getcolors(64 * 120)
+    assert colors is not None and len(colors) > 50            # not a blank page
