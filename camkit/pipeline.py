@@ -379,8 +379,12 @@ def _cl_csv(outcomes):
     return "\n".join(rows) + "\n"
 
 
-def write_outputs(config, outcomes, summary, out_dir):
-    """Write all outputs of a run atomically into ``out_dir``."""
+def write_outputs(config, outcomes, summary, out_dir, extra=None):
+    """Write all outputs of a run atomically into ``out_dir``.
+
+    ``extra(tmp_dir)``, if given, writes more files (the report) into the same temporary
+    directory, so that they are published with the rest or not at all.
+    """
     from camkit.io.atomic import atomic_output_dir
     from camkit.io.motion_file import CutterLocation, PassRecord, write_motion
     from camkit.post.apt import write_apt
@@ -399,6 +403,8 @@ def write_outputs(config, outcomes, summary, out_dir):
                   config.output.rapid_clearance)
         (tmp / "cl.csv").write_text(_cl_csv(outcomes))
         (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+        if extra is not None:
+            extra(tmp)
 
 
 def run(pipeline, out_dir=None, progress=False, write=True, executor=None):
@@ -430,6 +436,15 @@ def run(pipeline, out_dir=None, progress=False, write=True, executor=None):
                               + "; ".join(s["reason"] for s in skipped))
     target = Path(config.output.dir)
     summary = summarise(config, outcomes, skipped, stages, links)
+    result = RunResult(config, surface, outcomes, tuple(skipped), summary, target if write else None)
     if write:
-        write_outputs(config, outcomes, summary, target)
-    return RunResult(config, surface, outcomes, tuple(skipped), summary, target if write else None)
+        report = None
+        if config.output.report:
+            from camkit.report.verify_apt import report_run
+
+            def report(tmp):
+                _say(progress, "simulating material removal and writing the report")
+                report_run(result, out_dir=tmp, progress=progress)
+
+        write_outputs(config, outcomes, summary, target, extra=report)
+    return result

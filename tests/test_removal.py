@@ -181,3 +181,23 @@ def test_machine_rejects_bad_cutter(paper_run):
     with pytest.raises(ValueError):
         machine(box_stock(paper_run.surface, 0.1), np.zeros((2, 3)), np.tile([0, 0, 1.0], (2, 1)),
                 -1.0, 1.0)
+
+
+def test_tiles_give_the_same_machined_stock(paper_run, clean_sim):
+    """2 x 2 tiles (overlapping, glued by one union) == one tile, seams included."""
+    from camkit.removal._mesh import to_trimesh
+    from camkit.removal.compare import deviation_map
+    from camkit.removal.simulate import machine
+    from camkit.removal.stock import offset_stock
+    from camkit.toolpath.frames import tool_side_sign
+
+    sim1, dm1, p = clean_sim
+    s = paper_run.surface
+    side = tool_side_sign(s, "auto")
+    stock = offset_stock(s, side, 0.05)
+    sim2 = machine(stock, p.tips, p.axes, 0.3, 3.0, surface=s, band=dm1.band, tiles=2)
+    assert sim2.tiles == 2 and sim2.mesh.is_watertight
+    assert sim2.removed_volume == pytest.approx(sim1.removed_volume, rel=1e-6)
+    dm2 = deviation_map(sim2.mesh, s, side, n=161, band=dm1.band,
+                        stock_mesh=to_trimesh(stock))
+    assert np.nanmax(np.abs(dm2.deviation - dm1.deviation)) < 1e-9

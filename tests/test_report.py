@@ -65,3 +65,24 @@ def test_screenshot_in_headless_chromium(run_report, tmp_path):
     assert img.size == (1280, 2400)
     colors = img.resize((64, 120)).getcolors(64 * 120)
     assert colors is not None and len(colors) > 50            # not a blank page
+
+
+def test_camkit_run_writes_the_report_when_asked(tmp_path):
+    import json
+    from pathlib import Path
+
+    import yaml
+
+    import camkit
+
+    root = Path(__file__).resolve().parents[1]
+    cfg = yaml.safe_load((root / "pipelines" / "paper_example.yaml").read_text())
+    cfg["surface"] = str(root / "data" / "paper_example.json")
+    cfg["output"] = {"dir": str(tmp_path / "out"), "report": True}
+    camkit.run(cfg)
+    out = tmp_path / "out"
+    for name in ("report.html", "machined.stl", "deviation.ply", "verify.json", "toolpath.apt"):
+        assert (out / name).is_file()
+    v = json.loads((out / "verify.json").read_text())
+    assert v["gouge_points"] == 0 and v["max_gouge"] <= 0.001 + v["resolution"]
+    assert "data:image/png;base64," in (out / "report.html").read_text()

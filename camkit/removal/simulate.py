@@ -14,8 +14,10 @@ keeps it fast (``bench/removal.py`` has the figures):
 - **culling**: hulls that miss the stock's bounding box are skipped;
 - **spatial tiles**: the hulls are binned into tiles of the stock's plan view
   (``tiles`` x ``tiles``); each tile unions its own hulls and subtracts them from its part
-  of the stock, in ``processes`` worker processes (manifold3d objects cannot be
-  pickled, so workers get and return arrays); the machined tiles are then glued.
+  of the stock (smaller unions: 10,000 poses 33 s in one tile, 23 s in 2 x 2), optionally
+  in ``processes`` worker processes (manifold3d objects cannot be pickled, so workers
+  get and return arrays; manifold3d already uses both cores, so the default is 1); the
+  machined tiles are then glued with one union.
 
 Resolution (how far the simulated removal can differ from the exact swept volume of the
 poses' machine interpolation):
@@ -300,10 +302,10 @@ def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
         Pose-merging tolerance on the bottom rim (default ``radius * 3e-4``; 0
         disables).
     tiles : int, optional
-        Tiles per side of the plan-view grid (default: 1 below 2,000 hulls, else 2).
+        Tiles per side of the plan-view grid (default: 1 below 300 hulls, else 2).
     processes : int, optional
-        Worker processes for the tiles (default ``min(tiles^2, cpu count)``; 1 runs in
-        this process).
+        Worker processes for the tiles (default 1: in this process; manifold3d's
+        booleans already use both cores, and 2 processes measured no faster).
     progress : bool, optional
         Progress on stderr.
 
@@ -374,7 +376,7 @@ def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
 
     # 3. tiles over the plan view (x, y of the stock box)
     if tiles is None:
-        tiles = 1 if n_hulls < 2000 else 2
+        tiles = 1 if n_hulls < 300 else 2
     tiles = max(1, int(tiles))
     sv, sf = manifold_arrays(stock)
     jobs = []
@@ -382,16 +384,21 @@ def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
         jobs.append((sv, sf, None, list(pts_all)))
     else:
         pad = 1e-3 * float(np.max(hi - lo))
-        xs = np.linspace(lo[0] - pad, hi[0] + pad, tiles + 1)
-        ys = np.linspace(lo[1] - pad, hi[1] + pad, tiles + 1)
+        # interior cuts shifted off round positions (a symmetric part would put a cut
+        # exactly on grid points of the comparison, where rays graze the seam)
+        shift = np.r_[0.0, np.full(tiles - 1, 0.0123456789), 0.0]
+        xs = np.linspace(lo[0] - pad, hi[0] + pad, tiles + 1) + shift * (hi[0] - lo[0]) / tiles
+        ys = np.linspace(lo[1] - pad, hi[1] + pad, tiles + 1) + shift * (hi[1] - lo[1]) / tiles
         for ix in range(tiles):
             for iy in range(tiles):
-                tlo = np.array([xs[ix], ys[iy], lo[2] - pad])
-                thi = np.array([xs[ix + 1], ys[iy + 1], hi[2] + pad])
+                # neighbouring tiles overlap by `pad`: pieces that only touched would be
+                # glued as two shells sharing a face, not merged
+                tlo = np.array([xs[ix] - pad, ys[iy] - pad, lo[2] - pad])
+                thi = np.array([xs[ix + 1] + pad, ys[iy + 1] + pad, hi[2] + pad])
                 sel = np.all(hmax >= tlo, axis=1) & np.all(hmin <= thi, axis=1)
                 jobs.append((sv, sf, (tlo, thi), list(pts_all[sel])))
     if processes is None:
-        processes = min(len(jobs), os.cpu_count() or 1)
+        processes = 1  # manifold3d's booleans already use every core (see module doc)
     processes = max(1, int(processes))
     results = []
     with Progress(len(jobs), f"{label}: union and subtract {n_hulls} hulls in "
