@@ -37,22 +37,32 @@ __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_INTERNAL", "EXIT_INTERRUPTED
            "ERROR_LOG_NAME"]
 
 EXIT_OK = 0
+EXIT_USAGE = 2
 EXIT_INTERNAL = 4
 EXIT_INTERRUPTED = 130
 ERROR_LOG_NAME = "camkit-error.log"
 PROG = "camkit"
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """Usage errors as one line (``camkit run: error: ... (see --help)``), exit 2."""
+
+    def error(self, message):
+        self.exit(EXIT_USAGE,
+                  f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for documentation tools and tests)."""
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog=PROG,
         description="5-axis finishing tool paths for a flat-end cutter as exact rational "
                     "Bezier motions, verified gouge- and collision-free.",
         epilog="exit status: 0 ok, 2 invalid input, 3 not machinable, 4 internal error, "
                "130 interrupted")
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
+                                parser_class=_OneLineParser)
     run = sub.add_parser("run", help="run a pipeline file",
                          description="Run a pipeline YAML file and write toolpath.apt, "
                                      "motion.json and summary.json into its output "

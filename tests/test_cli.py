@@ -39,11 +39,11 @@ def test_help_is_light():
     assert "HEAVY []" in r.stdout
 
 
-def test_usage_errors_exit_2():
-    r = camkit_cmd()
-    assert r.returncode == 2 and "usage" in r.stderr
-    r = camkit_cmd("run")
-    assert r.returncode == 2
+def test_usage_errors_exit_2_with_one_line():
+    for args in ((), ("run",), ("frob",), ("run", "p.yaml", "--bogus")):
+        r = camkit_cmd(*args)
+        assert r.returncode == 2
+        assert len(r.stderr.splitlines()) == 1 and "error:" in r.stderr and "--help" in r.stderr
 
 
 def test_missing_pipeline_file(tmp_path):
