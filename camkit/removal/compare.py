@@ -35,10 +35,12 @@ class DeviationMap:
         Signed deviation, clipped to ``[-band, band]`` (negative = gouge); NaN where the
         stock does not cover the point.
     in_band : ndarray (k,) bool
+        Within the band and reached by the cutter (with a stock mesh given, points that
+        keep the stock's own allowance are counted as ``n_unmachined`` instead).
     band, gouge_tolerance, tolerance : float
     stats : dict
         Over the in-band points: ``min, max, mean, std, p01, p99``, counts
-        ``n_points, n_in_band, n_gouge_beyond_band, n_excess_beyond_band, gouge_points``
+        ``n_points, n_in_band, n_unmachined, n_gouge_beyond_band, n_excess_beyond_band, gouge_points``
         (deviation < -gouge_tolerance, all points), ``excess_points`` (in band, >
         tolerance), ``max_gouge`` (>= 0), ``max_excess`` (in band).
     histogram : (counts, edges)
@@ -111,6 +113,11 @@ def grid_regions(mask2d, values2d, uv2d, points2d, sign):
     return out
 
 
+#: A point whose machined deviation is within this fraction of the band of the stock's
+#: own (the allowance) was not reached by the cutter.
+UNTOUCHED_TOL = 1e-3
+
+
 def deviation_map(machined_mesh, surface, side, n=201, band=None, gouge_tolerance=0.001,
                   tolerance=0.01, bins=60, stock_mesh=None, progress=False):
     """Signed deviation of ``machined_mesh`` from ``surface`` on an ``n`` x ``n`` grid.
@@ -161,9 +168,13 @@ def deviation_map(machined_mesh, surface, side, n=201, band=None, gouge_toleranc
         bar.update()
         dev = t - band
         covered = np.ones(len(dev), bool)
+        touched = covered
         if stock_mesh is not None:
-            _, skind = _ray_first_exit(stock_mesh, origins, nrm, 2 * band)
+            ts, skind = _ray_first_exit(stock_mesh, origins, nrm, 2 * band)
             covered = skind > 0
+            # points the cutter never reached keep the stock's allowance: they are
+            # unmachined, not excess of the path
+            touched = covered & (dev < (ts - band) - UNTOUCHED_TOL * band)
         gouge_out = covered & (kind <= 0)    # starts in air (or nothing): gouge > band
         excess_out = covered & (kind > 0) & (dev > band)
         in_band = covered & ~gouge_out & ~excess_out
@@ -171,11 +182,13 @@ def deviation_map(machined_mesh, surface, side, n=201, band=None, gouge_toleranc
         dev = np.where(covered, dev, np.nan)
         bar.update()
 
-    ib = dev[in_band]
     gouge_mask = covered & (np.nan_to_num(dev, nan=0.0) < -gouge_tolerance)
+    in_band = in_band & (touched | gouge_mask)
+    ib = dev[in_band]
     excess_mask = in_band & (dev > tolerance)
     stats = {
         "n_points": int(len(dev)), "n_not_covered": int((~covered).sum()),
+        "n_unmachined": int((covered & ~touched & ~gouge_mask).sum()),
         "n_in_band": int(in_band.sum()),
         "n_gouge_beyond_band": int(gouge_out.sum()),
         "n_excess_beyond_band": int(excess_out.sum()),
