@@ -140,6 +140,40 @@ def _fig_path(surface, passes, dmap, radius):
     return _png(fig)
 
 
+def _fig_rounds(surface, p):
+    """The motion of each verify-and-modify round (paper Fig. 9): CC-point path and CLs,
+    yellow where the gouge/collision checks failed, magenta where the surface error was
+    out of tolerance."""
+    import matplotlib.pyplot as plt
+
+    rounds = p.get("rounds") or []
+    if not rounds:
+        return None
+    (u0, u1), (v0, v1) = surface.domain
+    g = 31
+    uu, vv = np.meshgrid(np.linspace(u0, u1, g), np.linspace(v0, v1, g), indexing="ij")
+    P = surface.evaluate(uu.ravel(), vv.ravel()).reshape(g, g, 3)
+    ncol = min(len(rounds), 4)
+    nrow = -(-len(rounds) // ncol)
+    fig = plt.figure(figsize=(4.2 * ncol, 3.8 * nrow))
+    for i, rd in enumerate(rounds):
+        ax = fig.add_subplot(nrow, ncol, i + 1, projection="3d")
+        ax.plot_surface(P[..., 0], P[..., 1], P[..., 2], color="0.85", alpha=0.45,
+                        linewidth=0, antialiased=False, shade=True)
+        ax.plot(*np.asarray(rd["path"]).T, color="k", lw=0.9)
+        ax.scatter(*np.asarray(rd["cl"]).T, c="tab:blue", s=10, depthshade=False)
+        if len(rd["gouge"]):
+            ax.scatter(*np.asarray(rd["gouge"]).T, c="gold", s=14, depthshade=False)
+        if len(rd["fit"]):
+            ax.scatter(*np.asarray(rd["fit"]).T, c="magenta", s=14, depthshade=False)
+        label = "initial motion" if i == 0 else f"modification {i}"
+        ax.set_title(f"{label}: {len(rd['cl'])} CLs, {len(rd['gouge'])} gouging samples, "
+                     f"{len(rd['fit'])} out of tolerance", fontsize=7)
+        ax.view_init(elev=35, azim=-60)
+        ax.set_xticklabels([]); ax.set_yticklabels([]); ax.set_zticklabels([])
+    return _png(fig)
+
+
 def _fig_map(dmap):
     import matplotlib.pyplot as plt
 
@@ -271,9 +305,10 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
         fig_map = _fig_map(dm); bar.update()
         fig_hist = _fig_hist(dm); bar.update()
         profs = pass_profiles(dm, passes)
-        figs_pass = []
+        figs_pass, figs_rounds = [], []
         for p, prof in zip(passes, profs):
-            figs_pass.append(_fig_pass(dm, p, prof, dm.gouge_tolerance)); bar.update()
+            figs_pass.append(_fig_pass(dm, p, prof, dm.gouge_tolerance))
+            figs_rounds.append(_fig_rounds(surface, p)); bar.update()
         ply = _grid_mesh(dm).export(file_type="ply")
         atomic_write_bytes(out_dir / "deviation.ply", ply if isinstance(ply, bytes) else ply.encode())
         if machined is not None:
@@ -328,9 +363,15 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
              ("<table><tr><th>#</th><th>points</th><th>max</th><th>at</th></tr>"
               f"{excess}</table>" if excess else "<p>none</p>"),
              "<h2>Per pass</h2>"]
-    for p, f in zip(passes, figs_pass):
+    for p, f, fr in zip(passes, figs_pass, figs_rounds):
         parts.append(f"<h3>{html.escape(str(p.get('name', 'pass')))}</h3>"
                      f"<img alt='pass' src='data:image/png;base64,{f}'>")
+        if fr is not None:
+            parts.append("<p>The verify-and-modify rounds (paper Fig. 9): the CC-point path "
+                         "of each round's motion with its CLs (blue); yellow where the "
+                         "gouge or collision checks failed, magenta where the surface "
+                         "error was out of tolerance.</p>"
+                         f"<img alt='rounds' src='data:image/png;base64,{fr}'>")
     parts.append("<h2>Details</h2>")
     for k, v in nested:
         parts.append(f"<h3>{html.escape(str(k))}</h3><pre>"

@@ -216,6 +216,28 @@ def verify_apt(surface_path, apt_path, radius, length, stock=None, out_dir=None,
     return result
 
 
+#: Points per motion segment of the round figures.
+ROUND_SAMPLES = 24
+
+
+def _round_views(r, surface, radius):
+    """Per verify-and-modify round (paper Fig. 9): the CC-point path ``P(0, t)`` of the
+    motion, its CLs, the gouging/colliding samples and the design points out of tolerance."""
+    import numpy as np
+
+    cc = np.array([radius, 0.0, 0.0])
+    out = []
+    for motion, gouge_x, fit_w in getattr(r, "history", ()):
+        x = np.linspace(*motion.domain, ROUND_SAMPLES * motion.n_segments + 1)
+        fw = np.asarray(fit_w, float)
+        at = np.full(len(fw), float(r.at))
+        uu, vv = (at, fw) if r.direction == "v" else (fw, at)
+        out.append({"path": motion.transform(x, cc), "cl": motion.transform(motion.knots, cc),
+                    "gouge": motion.transform(np.asarray(gouge_x, float), cc),
+                    "fit": surface.evaluate(uu, vv) if len(fw) else np.zeros((0, 3))})
+    return out
+
+
 def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=201,
                progress=False, **sim):
     """The report for camkit's own run (``output.report: true``).
@@ -272,6 +294,7 @@ def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=20
             v["fit_h"] = (np.asarray(chk.fit_w, float), np.asarray(chk.fit_h, float))
         except Exception:  # noqa: BLE001
             v["pose_gouge"] = _pose_gouge(dmap, p.tips, radius)
+        v["rounds"] = _round_views(r, surface, radius)
         views.append(v)
     st = dmap.stats
     out = {"format": VERIFY_FORMAT, "source": "camkit run", "stock": stock_desc,

@@ -84,6 +84,9 @@ class PassResult:
     motion : RationalMotion
     check : MotionCheck of the final motion
     rounds : tuple of Round, the first being the initial motion
+    history : tuple of (RationalMotion, (k,) motion parameters of gouging/colliding pose
+        samples, (j,) pass parameters of fitness samples out of tolerance), per round: the
+        paper's Fig. 9
     initial : Orientation at the first CC points with the default posture measured
         (``initial.gouge`` is the paper's Fig. 8a)
     """
@@ -99,6 +102,7 @@ class PassResult:
     motion: object
     check: object
     rounds: tuple
+    history: tuple
     initial_w: np.ndarray
     initial_default_gouge: np.ndarray
     initial_default_collision: np.ndarray
@@ -177,7 +181,7 @@ def plan_pass(curve, cutter, checker, scene, settings: PassSettings, progress=No
     lead, tilt, poses = ori.lead, ori.tilt, ori.poses
     if settings.correct and settings.smooth:
         lead, tilt, poses = _smooth(curve, w, lead, tilt, poses, cutter, checker, scene, accept)
-    rounds = []
+    rounds, history = [], []
     for it in range(settings.max_iterations + 1):
         poses = dqm.align_signs(poses)
         motion = interpolate_poses(poses, pose_knots(poses, cutter.radius), settings.end_condition)
@@ -187,6 +191,7 @@ def plan_pass(curve, cutter, checker, scene, settings: PassSettings, progress=No
         pf, ff = check.pose_fails, check.fit_fails
         rounds.append(Round(len(w), check.max_gouge, check.max_deviation, check.collisions,
                             int(pf.sum()), int(ff.sum()), check.hull_flags))
+        history.append((motion, check.x[pf], check.fit_w[ff]))
         if progress:
             progress(f"pass {curve.direction}={curve.at:g} round {it}: {len(w)} CLs, "
                      f"max gouge {check.max_gouge:.3g}, max deviation {check.max_deviation:.3g}, "
@@ -211,7 +216,8 @@ def plan_pass(curve, cutter, checker, scene, settings: PassSettings, progress=No
             lead, tilt, poses = _smooth(curve, w, lead, tilt, poses, cutter, checker, scene, accept)
     origin, _ = local_frames(curve, w)
     return PassResult(curve.direction, float(curve.at), w, curve.uv(w), origin, lead, tilt,
-                      dqm.align_signs(poses), motion, check, tuple(rounds), initial_w, g0, c0)
+                      dqm.align_signs(poses), motion, check, tuple(rounds), tuple(history),
+                      initial_w, g0, c0)
 
 
 def _supplementary_postures(curve, w, lead, tilt, new_w, cutter, checker, scene, accept, rules):
