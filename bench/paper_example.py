@@ -90,7 +90,7 @@ def main():
     print(f"  {p['n_cl']} CLs after {p['n_modifications']} modifications, max gouge "
           f"{p['max_gouge']:.2e}, max deviation {p['max_deviation']:.2e}, {p['collisions']} collisions; "
           f"APT {p['apt']['n_goto']} GOTOs, max gouge {p['apt']['max_gouge']:.2e}")
-    rules = OrientationRules()
+    rules = OrientationRules.defaults()
     for smooth in (True, False):
         print(f"postures: {'smoothed (operation.smooth_postures, the default)' if smooth else 'first feasible per CL (the paper)'}")
         print("tolerance  gouge_tol  rational_CLs  linear_CLs  ratio  time_rational  time_linear")

@@ -186,8 +186,7 @@ def _context(config, progress=False, stages=None):
     scene = CollisionScene.build(surface, side, limits.gouge, cutter.radius)
     checker = InterferenceChecker(SurfaceDistance(surface, side), cutter)
     stages.add("scene", t)
-    rules = OrientationRules(op.lead, op.tilt, op.max_lead, op.max_tilt, op.lead_step,
-                             op.tilt_step, op.orientation)
+    rules = OrientationRules.from_operation(op)
     settings = PassSettings(op.cc_tolerance, limits, rules, op.max_iterations,
                             op.samples_per_segment, op.end_condition, smooth=op.smooth_postures)
     return _Context(config, surface, side, cutter, scene, checker, settings, apt_tol)

@@ -123,8 +123,8 @@ def test_paper_fig8a_fixed_lead_gouges_and_the_correction_removes_it(run, design
     checker = InterferenceChecker(SurfaceDistance(s, side), cutter)
     scene = CollisionScene.build(s, side, 0.00075, R)
     w = cc_parameters(curve, 0.05)
-    fixed = orient(curve, w, cutter, checker, scene, 1e-4, OrientationRules(), correct=False)
-    corrected = orient(curve, w, cutter, checker, scene, 1e-4, OrientationRules())
+    fixed = orient(curve, w, cutter, checker, scene, 1e-4, OrientationRules.defaults(), correct=False)
+    corrected = orient(curve, w, cutter, checker, scene, 1e-4, OrientationRules.defaults())
     assert np.count_nonzero(fixed.gouge > GOUGE_TOL) >= 3
     assert corrected.feasible.all() and corrected.gouge.max() <= 1e-4
     # the same by the independent route, on the CL poses themselves

@@ -39,15 +39,29 @@ LOCAL_SCAN_STEP = 0.1
 
 @dataclass(frozen=True)
 class OrientationRules:
-    """Default posture, machine limits and steps, in degrees."""
+    """Default posture, machine limits and steps, in degrees (the ``operation`` keys of a
+    pipeline, whose defaults live in :class:`camkit.io.pipeline_config.OperationSpec`)."""
 
-    lead: float = 5.0
-    tilt: float = 0.0
-    max_lead: float = 60.0
-    max_tilt: float = 60.0
-    lead_step: float = 1.0
-    tilt_step: float = 5.0
+    lead: float
+    tilt: float
+    max_lead: float
+    max_tilt: float
+    lead_step: float
+    tilt_step: float
     mode: str = "search"
+
+    @classmethod
+    def from_operation(cls, op):
+        """The rules of a validated ``OperationSpec``."""
+        return cls(op.lead, op.tilt, op.max_lead, op.max_tilt, op.lead_step, op.tilt_step,
+                   op.orientation)
+
+    @classmethod
+    def defaults(cls):
+        """The rules of a pipeline that sets none of the posture keys."""
+        from camkit.io.pipeline_config import OperationSpec
+
+        return cls.from_operation(OperationSpec(passes=(0.0,)))
 
     def tilts(self):
         """Tilts in the order they are tried: default, then +-1, +-2 ... steps."""
