@@ -219,14 +219,14 @@ def _disc_height(points, normals, tip, axis, r):
     den = np.sum(normals * axis, axis=1)
     h = np.sum((tip - points) * axis, axis=1) / den
     hit = points + h[:, None] * normals
-    return np.where(np.sum((hit - tip) ** 2, axis=1) <= r * r, h, np.inf)
+    return np.where(np.sum((hit - tip) ** 2, axis=1) <= (r * (1 + 1e-9)) ** 2, h, np.inf)
 
 
-def material_left_continuous(points, normals, pose_fn, lo, hi, r, samples=4000, iters=60):
+def material_left_continuous(points, normals, pose_fn, lo, hi, r, samples=4000):
     """Material left at design points by a continuous motion: min over the path parameter.
 
-    Dense sampling finds the best parameter per point; a vectorised golden-section search
-    on the bracket around it refines the minimum of the disc height.
+    Dense sampling finds the best parameter per point; brute-force zooming into the
+    bracket around it refines the minimum of the disc height.
     """
     xs = np.linspace(lo, hi, samples + 1)
     tips, axes = pose_fn(xs)
@@ -238,21 +238,14 @@ def material_left_continuous(points, normals, pose_fn, lo, hi, r, samples=4000, 
         best[better], arg[better] = h[better], k
     a = xs[np.clip(arg - 1, 0, samples)]
     b = xs[np.clip(arg + 1, 0, samples)]
-    g = (np.sqrt(5) - 1) / 2
-
-    def height(x):
-        t, ax = pose_fn(x)
-        den = np.sum(normals * ax, axis=1)
-        h = np.sum((t - points) * ax, axis=1) / den
-        hit = points + h[:, None] * normals
-        return np.where(np.sum((hit - t) ** 2, axis=1) <= r * r, h, np.inf)
-
-    c, d = b - g * (b - a), a + g * (b - a)
-    fc, fd = height(c), height(d)
-    for _ in range(iters):
-        left = fc < fd
-        b = np.where(left, d, b)
-        a = np.where(left, a, c)
-        c, d = b - g * (b - a), a + g * (b - a)
-        fc, fd = height(c), height(d)
-    return np.minimum(best, np.minimum(fc, fd))
+    # brute-force zoom: 101 samples of the bracket, keep +-1 sample around the best, 5 times
+    for _ in range(5):
+        x = np.linspace(0, 1, 101)[None, :] * (b - a)[:, None] + a[:, None]
+        t, ax = pose_fn(x.ravel())
+        h = _disc_height(np.repeat(points, 101, 0), np.repeat(normals, 101, 0), t, ax, r).reshape(x.shape)
+        j = np.argmin(h, axis=1)
+        best = np.minimum(best, h[np.arange(len(j)), j])
+        step = (b - a) / 100
+        c = x[np.arange(len(j)), j]
+        a, b = c - step, c + step
+    return best

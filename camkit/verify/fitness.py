@@ -77,9 +77,9 @@ def sampled_deviation(pose_at, s, radius, points, normals):
 
     The normal line ``c + h n`` of each design point is intersected with the bottom disc
     of the pose ``pose_at(s_k)`` at every sample (plane ``(X - tip) . axis = 0`` within
-    ``radius`` of the tip); around the best sample a golden-section search over the path
-    parameter refines the lowest height, since between samples the tilted disc can pass
-    lower than at any of them.
+    ``radius`` of the tip); around the best sample the bracket is resampled and narrowed
+    ``REFINE_ROUNDS`` times, since between samples the tilted disc can pass lower than at
+    any of them.
 
     Parameters
     ----------
@@ -105,30 +105,31 @@ def sampled_deviation(pose_at, s, radius, points, normals):
                           tips[None], axes[None], radius)
         arg[j:j + CHUNK] = np.argmin(h, axis=1)
         best[j:j + CHUNK] = h[np.arange(h.shape[0]), arg[j:j + CHUNK]]
-    a = s[np.clip(arg - 1, 0, len(s) - 1)]
-    b = s[np.clip(arg + 1, 0, len(s) - 1)]
-
-    def height(x):
-        mx = pose_at(x)
-        return _disc_heights(points, normals, mx[:, :3, 3], mx[:, :3, 2], radius)
-
-    c, d = b - GOLDEN * (b - a), a + GOLDEN * (b - a)
-    fc, fd = height(c), height(d)
-    for _ in range(GOLDEN_ITERATIONS):
-        first = fc < fd
-        b, a = np.where(first, d, b), np.where(first, a, c)
-        c, d = b - GOLDEN * (b - a), a + GOLDEN * (b - a)
-        fc, fd = height(c), height(d)
-    return np.minimum(best, np.minimum(fc, fd))
+    lo = s[np.clip(arg - 1, 0, len(s) - 1)]
+    hi = s[np.clip(arg + 1, 0, len(s) - 1)]
+    # the lowest disc height is usually where the rim leaves the point (a jump to inf),
+    # so refine by resampling the bracket rather than by a unimodal search
+    frac = np.linspace(0.0, 1.0, REFINE_POINTS)
+    for _ in range(REFINE_ROUNDS):
+        x = lo[:, None] + frac[None, :] * (hi - lo)[:, None]             # (k, m)
+        mx = pose_at(x.ravel()).reshape(x.shape + (4, 4))
+        h = _disc_heights(points[:, None], normals[:, None], mx[..., :3, 3], mx[..., :3, 2], radius)
+        j = np.argmin(h, axis=1)
+        best = np.minimum(best, h[np.arange(len(j)), j])
+        step = (hi - lo) / (REFINE_POINTS - 1)
+        centre = x[np.arange(len(j)), j]
+        lo, hi = centre - step, centre + step
+    return best
 
 
 #: Relative slack of the on-disc test, so that the CC point itself (on the rim) counts.
 RIM_SLACK = 1e-9
 #: Design points per block of :func:`sampled_deviation`.
 CHUNK = 256
-#: Golden-section ratio and iterations (the bracket shrinks by 0.618 per iteration).
-GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
-GOLDEN_ITERATIONS = 40
+#: Points and rounds of the bracket resampling (the bracket shrinks REFINE_POINTS / 2
+#: times a round).
+REFINE_POINTS = 33
+REFINE_ROUNDS = 4
 
 
 def _disc_heights(points, normals, tips, axes, radius):
