@@ -208,6 +208,7 @@ def main(argv=None) -> int:
     except SystemExit as e:  # --help, --version, usage errors
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
     state = _State()
+    previous = _trap_sigterm()
     try:
         if args.command == "run":
             return _cmd_run(args, state)
@@ -226,4 +227,27 @@ def main(argv=None) -> int:
         where = f" (traceback in {log})" if log else ""
         _eprint(f"{PROG}: internal error: {type(e).__name__}: {_one_line(e)}{where}")
         return EXIT_INTERNAL
+    finally:
+        _restore_sigterm(previous)
     return EXIT_OK  # pragma: no cover
+
+
+def _trap_sigterm():
+    """Turn SIGTERM (a scheduler's or ``kill``'s stop) into the Ctrl-C path, so that the
+    run cleans up its temporary output directory; returns the previous handler."""
+    import signal
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        return signal.signal(signal.SIGTERM, stop)
+    except ValueError:  # not the main thread: leave signals alone
+        return None
+
+
+def _restore_sigterm(previous):
+    import signal
+
+    if previous is not None:
+        signal.signal(signal.SIGTERM, previous)

@@ -82,7 +82,7 @@ def test_two_runs_are_byte_identical_and_rerun_is_idempotent(tmp_path):
     assert sorted(p.name for p in b.iterdir()) == ["cl.csv", "motion.json", "summary.json", "toolpath.apt"]
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
 def test_a_killed_run_leaves_the_previous_outputs_intact(tmp_path, sig):
     out = tmp_path / "out"
     assert _run(out).wait(timeout=600) == 0
@@ -96,7 +96,9 @@ def test_a_killed_run_leaves_the_previous_outputs_intact(tmp_path, sig):
         if code == 0:  # finished before the signal: a complete new run, same bytes
             before["summary.json"] = after["summary.json"]
         assert after == before
-        if code == 130:  # Ctrl-C handled: exit 130 and the temporary directory removed
+        if code == 130:  # Ctrl-C / SIGTERM handled: exit 130, the temporary directory removed
             assert not list(tmp_path.glob(".out.tmp-*"))
-        else:  # finished, or killed outright (SIGKILL, or SIGINT while Python starts up)
+        elif sig == signal.SIGKILL or delay < 1.0:  # killed outright, or before Python is up
             assert code == 0 or code < 0
+        else:  # once the command runs, an interrupt always ends cleanly
+            assert code == 0

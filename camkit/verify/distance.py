@@ -76,7 +76,7 @@ class SurfaceDistance:
             Foot-point parameters.
         """
         p = np.asarray(points, dtype=float).reshape(-1, 3)
-        _, k = self._tree.query(p, workers=-1)
+        _, k = self._tree.query(p)  # one thread: an interrupt must not leave scipy worker threads running
         proj = self.surface.project(p, uv_seed=self._seed_uv[k])
         uv = proj.uv
         normal = self.side * self.surface.normal(uv[:, 0], uv[:, 1])
