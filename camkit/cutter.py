@@ -72,10 +72,3 @@ class FlatEndCutter:
         zz, tt = np.meshgrid(z, th, indexing="ij")
         return np.stack([self.radius * np.cos(tt).ravel(), self.radius * np.sin(tt).ravel(),
                          zz.ravel()], axis=1)
-
-    def contains(self, points_cutter_frame, margin=0.0):
-        """Whether cutter-frame points lie inside the solid shrunk by ``margin``: ``(..., 3) -> (...)``."""
-        p = np.asarray(points_cutter_frame, dtype=float)
-        rho2 = p[..., 0] ** 2 + p[..., 1] ** 2
-        return ((p[..., 2] > margin) & (p[..., 2] < self.length - margin)
-                & (rho2 < (self.radius - margin) ** 2))
