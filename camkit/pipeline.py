@@ -222,6 +222,12 @@ def _plan_one(ctx, at, progress=False):
     apt_limits = Limits(deviation=op.tolerance, gouge=op.gouge_tolerance)
     apt_check = verify_polyline(tips, axes, curve, ctx.checker, band, cutter, apt_limits,
                                 APT_CHECK_SAMPLES, len(res.check.fit_w) - 1)
+    if not apt_check.ok:
+        raise InfeasibleError(
+            f"pass {op.direction}={float(at):g}: the GOTO poly-line a machine follows breaks "
+            f"the tolerances (gouge {apt_check.max_gouge:.3g}, collision "
+            f"{apt_check.max_collision:.3g}, deviation {apt_check.max_deviation:.3g}) although "
+            f"the exact motion keeps them; lower gouge_tolerance or report this case")
     times["post"] = time.perf_counter() - t
     return PassOutcome(res, x, tips, axes, apt_check, band.has_gouge_mesh), times
 

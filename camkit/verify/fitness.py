@@ -105,8 +105,8 @@ def sampled_deviation(pose_at, s, radius, points, normals):
                           tips[None], axes[None], radius)
         arg[j:j + CHUNK] = np.argmin(h, axis=1)
         best[j:j + CHUNK] = h[np.arange(h.shape[0]), arg[j:j + CHUNK]]
-    lo = s[np.clip(arg - 1, 0, len(s) - 1)]
-    hi = s[np.clip(arg + 1, 0, len(s) - 1)]
+    lo = s[np.clip(arg - 2, 0, len(s) - 1)]
+    hi = s[np.clip(arg + 2, 0, len(s) - 1)]
     # the lowest disc height is usually where the rim leaves the point (a jump to inf),
     # so refine by resampling the bracket rather than by a unimodal search
     frac = np.linspace(0.0, 1.0, REFINE_POINTS)
@@ -128,7 +128,7 @@ RIM_SLACK = 1e-9
 CHUNK = 256
 #: Points and rounds of the bracket resampling (the bracket shrinks REFINE_POINTS / 2
 #: times a round).
-REFINE_POINTS = 33
+REFINE_POINTS = 65
 REFINE_ROUNDS = 4
 
 

@@ -29,6 +29,8 @@ __all__ = ["Limits", "MotionCheck", "verify_motion", "verify_polyline", "check_p
 
 #: Bisections of an interval that FCL flags but whose end samples pass.
 REFINE_DEPTH = 2
+#: Largest tip distance between the poses of a poly-line's fitness samples, in radii.
+FIT_SPACING = 0.05
 
 
 @dataclass(frozen=True)
@@ -84,8 +86,9 @@ class MotionCheck:
 
     @property
     def fit_fails(self):
-        """Fitness samples beyond the tolerance, or where the swept surface was missed."""
-        return ~(self.fit_h <= self.limits.deviation)
+        """Fitness samples beyond the tolerance, where the swept surface was missed, or
+        where the rim passes below the design curve by more than the gouge limit."""
+        return ~(self.fit_h <= self.limits.deviation) | (self.fit_h < -self.limits.gouge)
 
     @property
     def ok(self) -> bool:
@@ -93,7 +96,9 @@ class MotionCheck:
 
     @property
     def max_gouge(self) -> float:
-        return float(self.checks.gouge.max(initial=0.0))
+        """Deepest gouge of the pose samples and of the rim below the design curve."""
+        h = self.fit_h[np.isfinite(self.fit_h)]
+        return float(max(self.checks.gouge.max(initial=0.0), -h.min(initial=0.0)))
 
     @property
     def max_deviation(self) -> float:
@@ -237,5 +242,10 @@ def verify_polyline(tips, axes, curve, checker, scene, cutter, limits: Limits,
     x, checks, flags = check_poses(pose_at, s, checker, scene, cutter, limits)
     w = np.linspace(*curve.domain, fitness_samples + 1)
     pts, _, _, normals = curve.derivatives(w, order=1)
-    h = sampled_deviation(pose_at, s, cutter.radius, pts, normals)
+    # fitness samples no farther apart than a twentieth of the radius, so that every design point
+    # lies under the disc of some sample before the bracket is refined
+    steps = np.linalg.norm(np.diff(tips, axis=0), axis=1)
+    per_move = np.maximum(1, np.ceil(steps / (FIT_SPACING * cutter.radius)).astype(int))
+    dense = np.concatenate([k + np.arange(n) / n for k, n in enumerate(per_move)] + [[len(tips) - 1.0]])
+    h = sampled_deviation(pose_at, dense, cutter.radius, pts, normals)
     return MotionCheck(x, checks, w, h, np.full(len(w), np.nan), flags, limits)
