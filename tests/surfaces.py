@@ -47,3 +47,19 @@ def floor_with_wall(length=2.0):
     ku = [0, 0, 0, 0, 0.2, 0.4, 0.5, 0.7, 1, 1, 1, 1]
     return {"name": "wall", "type": "bspline", "degree": [3, 1], "control_points": cp,
             "knots_u": ku, "knots_v": [0, 0, 1, 1]}
+
+
+def floor_with_rib(height=0.009, at=0.128):
+    """A flat floor with a narrow rib (about 6e-3 high, 8e-3 wide) along ``v``, narrower
+    than the spacing of the cutter's sample circles."""
+    p = 3
+    inner = np.unique(np.concatenate([np.linspace(-0.5, 0.5, 21)[1:-1], np.arange(0.100, 0.160, 0.002)]))
+    inner = inner[(inner > -0.5) & (inner < 0.5)]
+    ku = np.concatenate([[-0.5] * 4, inner, [0.5] * 4])
+    nu = len(ku) - p - 1
+    gx = np.array([ku[i + 1:i + p + 1].mean() for i in range(nu)])
+    z = np.zeros(nu)
+    z[np.argmin(abs(gx - at))] = height
+    cp = [[[gx[i], y, z[i]] for y in (-0.8, 0.8)] for i in range(nu)]
+    return {"name": "rib", "type": "bspline", "degree": [3, 1], "control_points": cp,
+            "knots_u": ku.tolist(), "knots_v": [0, 0, 1, 1]}

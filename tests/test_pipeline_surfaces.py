@@ -152,3 +152,13 @@ def test_passes_as_parallel_tasks_give_the_same_result(tmp_path):
     for a, b in zip(serial.passes, parallel.passes):
         assert np.array_equal(a.result.motion.control, b.result.motion.control)
         assert np.array_equal(a.tips, b.tips)
+
+
+def test_a_rib_narrower_than_the_sample_circles_is_found(tmp_path):
+    """FCL flags the swept segments over the rib; the sampled exact checks miss it; the
+    scene's surface points inside the cutter decide, and the run refuses the pass."""
+    rib = surfaces.floor_with_rib()
+    cfg = pipeline(tmp_path, rib, 0.0, max_iterations=2)
+    with pytest.raises(InfeasibleError, match=r"gouge 0\.00[2-4]\d* .* near \(u, v\)=\(0\.12\d*, "):
+        camkit.run(cfg)
+    assert not (tmp_path / "out").exists()

@@ -165,6 +165,10 @@ def check_poses(pose_at, x, checker, scene, cutter, limits: Limits):
             keep = (s | g) & ok_mid
             nxt.append((a[keep], b[keep], s[keep]))
         lo, hi, sh = (np.concatenate(parts_) for parts_ in zip(*nxt))
+    if lo.size:  # FCL still flags: the scene's surface points decide (rib, bulge)
+        for xk, shk in ((lo, sh), (0.5 * (lo + hi), sh), (hi, sh)):
+            xs.append(xk)
+            parts.append(PoseChecks(*scene.intrusion(pose_at(xk), cutter.radius, cutter.length, shk)))
     allx = np.concatenate(xs)
     order = np.argsort(allx, kind="stable")
     return allx[order], PoseChecks.concatenate(parts).take(order), hull_flags

@@ -81,6 +81,11 @@ class CollisionScene:
     clear_vertices, clear_faces : (n', 3) float, (m', 3) int ndarray
         The coarse mesh moved out of the material by its chordal error.
     gouge_limit : float
+    surface_points : (p, 3) ndarray
+        Vertices of the tessellation on the surface itself (the fine one where built):
+        the points :meth:`intrusion` tests against the cutter solid.
+    surface_uv : (p, 2) ndarray
+        Their surface parameters.
     """
 
     gouge_vertices: np.ndarray
@@ -88,10 +93,16 @@ class CollisionScene:
     clear_vertices: np.ndarray
     clear_faces: np.ndarray
     gouge_limit: float
+    surface_points: np.ndarray
+    surface_uv: np.ndarray
     _gouge: object = field(init=False, repr=False)
     _clear: object = field(init=False, repr=False)
+    _points: object = field(init=False, repr=False)
 
     def __post_init__(self):
+        from scipy.spatial import cKDTree
+
+        object.__setattr__(self, "_points", cKDTree(self.surface_points))
         gouge = _bvh(self.gouge_vertices, self.gouge_faces) if len(self.gouge_faces) else None
         object.__setattr__(self, "_gouge", gouge)
         object.__setattr__(self, "_clear", _bvh(self.clear_vertices, self.clear_faces))
@@ -118,17 +129,17 @@ class CollisionScene:
             tess = surface.tessellate(tol)
             eps = tess.chordal_error
             n = side * surface.normal(tess.uv[:, 0], tess.uv[:, 1])
-            v = np.asarray(tess.mesh.vertices) + sign * amount(eps) * n
-            return v, np.asarray(tess.mesh.faces)
+            raw = np.asarray(tess.mesh.vertices)
+            return raw + sign * amount(eps) * n, np.asarray(tess.mesh.faces), (raw, tess.uv)
 
         coarse = CLEARANCE_MESH_FRACTION * radius
         fine = GOUGE_MESH_FRACTION * gouge_limit
-        cv, cf = offset_mesh(coarse, +1.0, lambda e: e)
+        cv, cf, points = offset_mesh(coarse, +1.0, lambda e: e)
         if len(cf) * coarse / fine <= MAX_GOUGE_MESH_TRIANGLES:
-            gv, gf = offset_mesh(fine, -1.0, lambda e: gouge_limit - e)
+            gv, gf, points = offset_mesh(fine, -1.0, lambda e: gouge_limit - e)
         else:
             gv, gf = np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int32)
-        return cls(gv, gf, cv, cf, float(gouge_limit))
+        return cls(gv, gf, cv, cf, float(gouge_limit), points[0], np.asarray(points[1]))
 
     def near(self, points, reach):
         """The same scene with the gouge mesh cut down to faces within ``reach`` of ``points``.
@@ -145,7 +156,8 @@ class CollisionScene:
         faces = self.gouge_faces[keep_v[self.gouge_faces].any(axis=1)]
         used, inverse = np.unique(faces, return_inverse=True)
         return CollisionScene(self.gouge_vertices[used], inverse.reshape(-1, 3).astype(np.int32),
-                              self.clear_vertices, self.clear_faces, self.gouge_limit)
+                              self.clear_vertices, self.clear_faces, self.gouge_limit,
+                              self.surface_points, self.surface_uv)
 
     @staticmethod
     def _hull_hits(vertices_world, target):
@@ -188,6 +200,54 @@ class CollisionScene:
         local = np.concatenate([_circle(radius, z_min, SHANK_CIRCLE_POINTS),
                                 _circle(radius, length, SHANK_CIRCLE_POINTS)])
         return self._swept(start, end, local, self._clear)
+
+    def intrusion(self, matrices, radius, length, shank):
+        """How deep the surface's points lie inside the cutter solid, per pose.
+
+        The narrow phase of last resort where FCL keeps flagging a swept segment whose
+        sampled exact checks pass: a feature narrower than the spacing of the cutter's
+        sample circles (a rib, a bulge) still has tessellation vertices inside the
+        cutter. A vertex inside is ``min(z, r - rho, L - z)`` deep; it counts toward the
+        gouge when its nearest cutter face is the bottom, else toward the collision.
+
+        Parameters
+        ----------
+        matrices : (n, 4, 4) ndarray
+        radius, length : float
+        shank : (n,) bool ndarray
+            Test the whole cylinder (else only the slab ``z <= radius`` at the bottom).
+
+        Returns
+        -------
+        gouge, gouge_uv, collision, collision_uv : (n,), (n, 2), (n,), (n, 2) ndarray
+            Depths, and surface parameters of the deepest vertex (NaN where none is
+            inside), in the field order of ``PoseChecks``.
+        """
+        m = np.asarray(matrices, dtype=float).reshape(-1, 4, 4)
+        gouge = np.zeros(len(m))
+        collision = np.zeros(len(m))
+        guv = np.full((len(m), 2), np.nan)
+        cuv = np.full((len(m), 2), np.nan)
+        for k in range(len(m)):  # per pose: a kd-tree ball, then the points near it
+            top = length if shank[k] else min(radius, length)
+            centre = m[k, :3, 3] + 0.5 * top * m[k, :3, 2]
+            idx = self._points.query_ball_point(centre, float(np.hypot(radius, 0.5 * top)))
+            if not idx:
+                continue
+            local = (self.surface_points[idx] - m[k, :3, 3]) @ m[k, :3, :3]
+            rho = np.hypot(local[:, 0], local[:, 1])
+            z = local[:, 2]
+            inside = (rho < radius) & (z > 0) & (z < top)
+            if not inside.any():
+                continue
+            z, rho, uv = z[inside], rho[inside], self.surface_uv[np.asarray(idx)[inside]]
+            depth = np.minimum.reduce([z, radius - rho, length - z])
+            bottom = z <= radius - rho
+            for mask, out, out_uv in ((bottom, gouge, guv), (~bottom, collision, cuv)):
+                if mask.any():
+                    j = np.argmax(np.where(mask, depth, -np.inf))
+                    out[k], out_uv[k] = depth[j], uv[j]
+        return gouge, guv, collision, cuv
 
     def shank_hits(self, matrices, radius, z_min, length):
         """Per pose: does the shank cylinder ``z_min <= z <= length`` meet the clearance mesh?
