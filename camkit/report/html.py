@@ -191,8 +191,12 @@ def _fig_map(dmap):
         axs[0].plot(r["uv"][1], r["uv"][0], "k*", ms=10)
     fig.colorbar(im, ax=axs[0], label="deviation")
     P = dmap.points.reshape(nu, nv, 3)
-    im2 = axs[1].pcolormesh(P[..., 0], P[..., 1], np.ma.masked_invalid(d), cmap=name,
-                            norm=norm, shading="auto")
+    import warnings
+
+    with warnings.catch_warnings():  # a curved patch's (x, y) are not monotonic cell centres
+        warnings.simplefilter("ignore", UserWarning)
+        im2 = axs[1].pcolormesh(P[..., 0], P[..., 1], np.ma.masked_invalid(d), cmap=name,
+                                norm=norm, shading="auto")
     axs[1].set_aspect("equal")
     axs[1].set_xlabel("x"); axs[1].set_ylabel("y")
     axs[1].set_title("the same, plan view (x, y)")
