@@ -184,11 +184,13 @@ def _context(config, progress=False, stages=None):
     t = time.perf_counter()
     _say(progress, "tessellating the surface and building the collision scene")
     scene = CollisionScene.build(surface, side, limits.gouge, cutter.radius)
-    checker = InterferenceChecker(SurfaceDistance(surface, side), cutter)
+    checker = InterferenceChecker(SurfaceDistance(surface, side), cutter,
+                                  InterferenceChecker.rim_points_for(cutter.radius, limits.gouge))
     stages.add("scene", t)
     rules = OrientationRules.from_operation(op)
     settings = PassSettings(op.cc_tolerance, limits, rules, op.max_iterations,
-                            op.samples_per_segment, op.end_condition, smooth=op.smooth_postures)
+                            op.samples_per_segment, op.end_condition, smooth=op.smooth_postures,
+                            confirm_tolerance=apt_tol)
     return _Context(config, surface, side, cutter, scene, checker, settings, apt_tol)
 
 
@@ -227,7 +229,7 @@ def _plan_one(ctx, at, progress=False):
             f"pass {op.direction}={float(at):g}: the GOTO poly-line a machine follows breaks "
             f"the tolerances (gouge {apt_check.max_gouge:.3g}, collision "
             f"{apt_check.max_collision:.3g}, deviation {apt_check.max_deviation:.3g}) although "
-            f"the exact motion keeps them; lower gouge_tolerance or report this case")
+            f"the motion's own checks passed; lower gouge_tolerance or report this case")
     times["post"] = time.perf_counter() - t
     return PassOutcome(res, x, tips, axes, apt_check, band.has_gouge_mesh), times
 

@@ -54,6 +54,7 @@ class PassSettings:
     end_condition: str = "bessel"
     correct: bool = True        # False: keep the default posture (paper Fig. 8a)
     smooth: bool = True         # spread stronger postures to neighbours (see _smooth)
+    confirm_tolerance: float = 0.0  # > 0: confirm a passing motion at its GOTO samples
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,6 +189,9 @@ def plan_pass(curve, cutter, checker, scene, settings: PassSettings, progress=No
         motion.check_weights()
         check = verify_motion(motion, curve, w, checker, scene, cutter, limits,
                               settings.samples_per_segment)
+        if check.ok and settings.confirm_tolerance > 0:
+            check = _confirm(motion, curve, check, checker, scene, cutter,
+                             settings.confirm_tolerance)
         pf, ff = check.pose_fails, check.fit_fails
         rounds.append(Round(len(w), check.max_gouge, check.max_deviation, check.collisions,
                             int(pf.sum()), int(ff.sum()), check.hull_flags))
@@ -271,6 +275,33 @@ def _smooth(curve, w, lead, tilt, poses, cutter, checker, scene, accept):
         take = cand[ok]
         lead[take], tilt[take], poses[take] = lead[src[take]], tilt[src[take]], p[ok]
     return lead, tilt, poses
+
+
+def _confirm(motion, curve, check, checker, scene, cutter, tolerance):
+    """Re-check a passing motion at the parameters it will be written at (its GOTOs).
+
+    Those are dense where the motion turns fast, which is where a sharp dip between the
+    uniform samples would hide. The fitness points are also measured against the whole
+    bottom face at those poses (:func:`~camkit.verify.fitness.sampled_deviation`): where
+    the face (type I) passes lower than the rim (type II), the lower one is what is left.
+    Any failure joins the check, so the loop adds CLs.
+    """
+    from camkit.post.sampling import machine_samples
+    from camkit.verify.fitness import sampled_deviation
+    from camkit.verify.interference import PoseChecks
+    from camkit.verify.motion_check import MotionCheck, check_poses
+
+    x = machine_samples(motion, cutter.radius, tolerance)
+    x = np.sort(np.concatenate([x, 0.5 * (x[1:] + x[:-1])]))
+    x2, c2, flags = check_poses(motion.matrices, x, checker, scene, cutter, check.limits)
+    allx = np.concatenate([check.x, x2])
+    order = np.argsort(allx, kind="stable")
+    merged = PoseChecks.concatenate([check.checks, c2]).take(order)
+    pts, _, _, normals = curve.derivatives(check.fit_w, order=1)
+    face = sampled_deviation(motion.matrices, x, cutter.radius, pts, normals)
+    fit_h = np.where(np.isfinite(face) & ~(check.fit_h <= face), face, check.fit_h)
+    return MotionCheck(allx[order], merged, check.fit_w, fit_h, check.fit_x,
+                       check.hull_flags + flags, check.limits)
 
 
 def _worst(curve, check):

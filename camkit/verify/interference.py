@@ -22,6 +22,8 @@ __all__ = ["PoseChecks", "InterferenceChecker", "RIM_POINTS", "RINGS", "SIDE_ARO
 
 #: Sample points on the rim of the bottom face.
 RIM_POINTS = 48
+#: Upper bound of the rim samples for tight gouge limits.
+MAX_RIM_POINTS = 1024
 #: Circles standing for the bottom face, the rim included.
 RINGS = 3
 #: Points around each circle of the cylindrical side, and circles up the side.
@@ -71,6 +73,14 @@ class InterferenceChecker:
 
     distance: object
     cutter: object
+    rim_points: int = RIM_POINTS
+
+    @staticmethod
+    def rim_points_for(radius, gouge_limit):
+        """Rim samples whose chord sag ``r (1 - cos(pi / n))`` stays within the gouge limit
+        (at least ``RIM_POINTS``, at most ``MAX_RIM_POINTS``)."""
+        n = int(np.ceil(np.pi * np.sqrt(radius / (2.0 * gouge_limit))))
+        return int(min(max(RIM_POINTS, n), MAX_RIM_POINTS))
 
     @property
     def side_z_min(self) -> float:
@@ -90,7 +100,7 @@ class InterferenceChecker:
         m = np.asarray(matrices, dtype=float).reshape(-1, 4, 4)
         n = len(m)
         c = self.cutter
-        bottom = c.bottom_points(RIM_POINTS, RINGS)
+        bottom = c.bottom_points(self.rim_points, RINGS)
         sd_b, uv_b = self._distances(m, bottom)
         rows = np.arange(n)
         j = np.argmin(sd_b, axis=1)
