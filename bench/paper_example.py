@@ -47,7 +47,8 @@ def linear_path(tol, rules, smooth):
     limits = Limits(deviation=tol, gouge=tol / 10)
     scene = CollisionScene.build(s, side, limits.gouge, cutter.radius)
     scene = scene.near(curve.points(np.linspace(0, 1, 400)), 2.5 * cutter.radius)
-    checker = InterferenceChecker(SurfaceDistance(s, side), cutter)
+    checker = InterferenceChecker(SurfaceDistance(s, side), cutter,
+                                  InterferenceChecker.rim_points_for(cutter.radius, limits.gouge))
     accept = 0.1 * limits.gouge
     w = cc_parameters(curve, 0.05)
     ori = orient(curve, w, cutter, checker, scene, accept, rules)
