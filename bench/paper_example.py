@@ -7,7 +7,6 @@ conventional path (linear interpolation between CLs, CLs added where the checks 
 and prints how many CLs each needs, with the paper's posture rule and with smoothed
 postures (both paths alike). A negative count means the linear path did not converge.
 """
-import copy
 import time
 from pathlib import Path
 

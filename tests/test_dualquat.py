@@ -1,6 +1,5 @@
 """Dual-quaternion algebra against independent routes (scipy rotations, 4x4 matrices)."""
 import numpy as np
-import pytest
 from hypothesis import given, settings, strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation

@@ -2,7 +2,6 @@
 import numpy as np
 
 import camkit
-from camkit.geometry import dualquat as dq
 from camkit.motion.interpolate import interpolate_poses, pose_knots
 from camkit.toolpath.frames import PassCurve, cutter_poses, local_frames
 from camkit.verify.fitness import sampled_deviation, swept_deviation

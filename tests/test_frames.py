@@ -1,6 +1,5 @@
 """Eq. (10) cutter frames and pass curves against analytic facts."""
 import numpy as np
-import pytest
 
 import camkit
 from camkit.geometry import dualquat as dq

@@ -15,7 +15,7 @@ import pytest
 import camkit
 import independent as ind
 from camkit.toolpath.frames import PassCurve, tool_side_sign
-from camkit.toolpath.orientation import OrientationRules, orient, check_postures
+from camkit.toolpath.orientation import OrientationRules, orient
 
 ROOT = Path(__file__).resolve().parents[1]
 PIPELINE = ROOT / "pipelines" / "paper_example.yaml"

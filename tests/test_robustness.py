@@ -1,6 +1,5 @@
 """Garbage in never escapes as an uncaught exception; runs are deterministic and atomic."""
 import json
-import os
 import signal
 import subprocess
 import sys
