@@ -15,15 +15,12 @@ import yaml
 
 import camkit
 from camkit.cutter import FlatEndCutter
-from camkit.geometry import dualquat as dq
-from camkit.toolpath.cc_points import cc_parameters
-from camkit.toolpath.frames import PassCurve, tool_side_sign
-from camkit.toolpath.orientation import OrientationRules, check_postures, orient
-from camkit.toolpath.plan import _smooth
-from camkit.verify.distance import SurfaceDistance
-from camkit.verify.interference import InterferenceChecker
-from camkit.verify.motion_check import Limits, verify_polyline
-from camkit.verify.scene import CollisionScene
+from camkit.errors import InfeasibleError
+from camkit.toolpath.frames import PassCurve
+from camkit.toolpath.interpolation import LinearInterpolation
+from camkit.toolpath.orientation import OrientationRules
+from camkit.toolpath.plan import PassSettings, plan_pass
+from camkit.verify.verifier import Limits, build_verifier
 
 ROOT = Path(__file__).resolve().parents[1]
 PIPELINE = ROOT / "pipelines" / "paper_example.yaml"
@@ -38,46 +35,20 @@ def config(tol, smooth):
 
 
 def linear_path(tol, rules, smooth):
-    """CL count of a conventional path: GOTOs at the CLs, refined until the checks pass."""
+    """CL count of a conventional path: GOTOs at the CLs, the same planning loop
+    (:func:`plan_pass` with :class:`LinearInterpolation`); negative if it did not
+    converge in ``MAX_ROUNDS`` rounds."""
     s = camkit.load_surface(ROOT / "data" / "paper_example.json")
-    side = tool_side_sign(s)
-    curve = PassCurve(s, "v", 0.3, side)
-    cutter = FlatEndCutter(0.3, 3.0)
-    limits = Limits(deviation=tol, gouge=tol / 10)
-    scene = CollisionScene.build(s, side, limits.gouge, cutter.radius)
-    scene = scene.near(curve.points(np.linspace(0, 1, 400)), 2.5 * cutter.radius)
-    checker = InterferenceChecker(SurfaceDistance(s, side), cutter,
-                                  InterferenceChecker.rim_points_for(cutter.radius, limits.gouge))
-    accept = 0.1 * limits.gouge
-    w = cc_parameters(curve, 0.05)
-    ori = orient(curve, w, cutter, checker, scene, accept, rules)
-    lead, tilt, poses = ori.lead, ori.tilt, ori.poses
-    smoothing = (lambda *a: _smooth(curve, *a, cutter, checker, scene, accept)) if smooth else None
-    if smoothing:
-        lead, tilt, poses = smoothing(w, lead, tilt, poses)
-    for _ in range(MAX_ROUNDS):
-        m = dq.dq_to_matrix(poses)
-        check = verify_polyline(m[:, :3, 3], m[:, :3, 2], curve, checker, scene, cutter, limits,
-                                8, 40 * len(w))
-        bad = set(np.floor(check.x[check.pose_fails]).astype(int).clip(0, len(w) - 2))
-        bad |= set(np.clip(np.searchsorted(w, check.fit_w[check.fit_fails]) - 1, 0, len(w) - 2))
-        if not bad:
-            return len(w)
-        new = np.array([0.5 * (w[k] + w[k + 1]) for k in sorted(bad)])
-        nl, nt = np.interp(new, w, lead), np.interp(new, w, tilt)
-        p, g, c = check_postures(curve, new, nl, nt, cutter, checker, scene)
-        redo = ~((g <= accept) & (c <= accept))
-        if redo.any():
-            o = orient(curve, new[redo], cutter, checker, scene, accept, rules)
-            nl[redo], nt[redo], p[redo] = o.lead, o.tilt, o.poses
-        order = np.argsort(np.concatenate([w, new]))
-        w = np.concatenate([w, new])[order]
-        lead = np.concatenate([lead, nl])[order]
-        tilt = np.concatenate([tilt, nt])[order]
-        poses = np.concatenate([poses, p])[order]
-        if smoothing:
-            lead, tilt, poses = smoothing(w, lead, tilt, poses)
-    return -len(w)  # did not converge
+    verifier = build_verifier(s, FlatEndCutter(0.3, 3.0), Limits(deviation=tol, gouge=tol / 10))
+    curve = PassCurve(s, "v", 0.3, verifier.side)
+    settings = PassSettings(0.05, rules, max_iterations=MAX_ROUNDS, smooth=smooth)
+    seen = []
+    try:
+        res = plan_pass(curve, verifier.for_pass(curve), settings, LinearInterpolation(),
+                        progress=seen.append)
+    except InfeasibleError:
+        return -int(seen[-1].split(": ")[1].split()[0])
+    return len(res.cls)
 
 
 def main():

@@ -32,6 +32,8 @@ from pathlib import Path
 
 from camkit import __version__
 from camkit.errors import CamkitError
+from camkit.options import (BAND_GOUGES, BAND_RADIUS_DIVISOR, BAND_TOLERANCES,
+                            OPERATION_DEFAULTS)
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_INTERNAL", "EXIT_INTERRUPTED",
            "ERROR_LOG_NAME"]
@@ -92,13 +94,14 @@ def build_parser() -> argparse.ArgumentParser:
                           "bounding box grown by --margin, or a closed STL solid")
     ver.add_argument("--margin", type=float, default=None, metavar="M",
                      help="offset thickness (default R/6) or box margin (default R)")
-    ver.add_argument("--gouge-tolerance", type=float, default=0.001, metavar="G",
-                     help="gouge limit (default 0.001)")
-    ver.add_argument("--tolerance", type=float, default=0.01, metavar="T",
-                     help="material-left limit (default 0.01)")
+    gouge, tol = OPERATION_DEFAULTS["gouge_tolerance"], OPERATION_DEFAULTS["tolerance"]
+    ver.add_argument("--gouge-tolerance", type=float, default=gouge, metavar="G",
+                     help=f"gouge limit (default {gouge:g})")
+    ver.add_argument("--tolerance", type=float, default=tol, metavar="T",
+                     help=f"material-left limit (default {tol:g})")
     ver.add_argument("--band", type=float, default=None, metavar="B",
-                     help="half-width of the comparison band (default max(10 T, 20 G), "
-                          "at most R/3)")
+                     help=f"half-width of the comparison band (default max({BAND_TOLERANCES:g} T, "
+                          f"{BAND_GOUGES:g} G), at most R/{BAND_RADIUS_DIVISOR:g})")
     ver.add_argument("--out", metavar="DIR", default="verify_out",
                      help="output directory (default ./verify_out)")
     ver.add_argument("--quiet", action="store_true", help="no progress and no summary line")

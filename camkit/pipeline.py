@@ -14,6 +14,8 @@ both tolerances by the triangle inequality.
 from __future__ import annotations
 
 import json
+import os
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,9 +23,24 @@ from pathlib import Path
 import numpy as np
 
 from camkit import __version__
+from camkit.cutter import FlatEndCutter
 from camkit.errors import InfeasibleError, InputError
+from camkit.geometry.surface import Surface
+from camkit.io.atomic import atomic_output_dir
+from camkit.io.motion_file import CutterLocation, PassRecord, write_motion
+from camkit.io.pipeline_config import PipelineConfig, load_pipeline, pipeline_from_dict
+from camkit.io.surface_file import load_surface
+from camkit.motion.linear import interpolate_tip_axis, machine_samples, pose_matrices
+from camkit.post.apt import write_apt
+from camkit.toolpath.frames import PassCurve
+from camkit.toolpath.interpolation import RationalInterpolation
+from camkit.toolpath.orientation import OrientationRules
+from camkit.toolpath.plan import CL_GOUGE_FRACTION, PassResult, PassSettings, plan_pass
+from camkit.verify.motion_check import Limits, MotionCheck
+from camkit.verify.verifier import Verifier, build_verifier
 
-__all__ = ["run", "RunResult", "PassOutcome", "plan", "APT_FRACTION", "APT_CHECK_SAMPLES"]
+__all__ = ["run", "RunResult", "PassOutcome", "Plan", "RunContext", "plan", "run_context",
+           "APT_FRACTION", "APT_CHECK_SAMPLES"]
 
 #: Share of ``gouge_tolerance`` kept for linear interpolation between GOTOs.
 APT_FRACTION = 0.25
@@ -31,10 +48,6 @@ APT_FRACTION = 0.25
 APT_CHECK_SAMPLES = 2
 #: Sample spacing of the non-cutting moves (approach, retract, links), in cutter radii.
 LINK_SPACING = 0.25
-#: Reach of a pass's gouge mesh around its pass curve, in cutter radii.
-PASS_REACH = 2.5
-#: Points of the pass curve that define that band.
-PASS_BAND_POINTS = 400
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,22 +69,35 @@ class PassOutcome:
         would need a finer mesh than the scene builds; the exact checks still run).
     """
 
-    result: object
+    result: PassResult
     goto_x: np.ndarray
     tips: np.ndarray
     axes: np.ndarray
-    apt_check: object
+    apt_check: MotionCheck
     fcl_swept_bottom: bool
 
 
 @dataclass(frozen=True, eq=False)
 class RunResult:
-    """What :func:`run` produced: the config, the surface, the passes and the summary."""
+    """What :func:`run` produced.
 
-    config: object
-    surface: object
-    passes: tuple
-    skipped: tuple
+    Attributes
+    ----------
+    config : PipelineConfig
+    surface : Surface
+    passes : tuple of PassOutcome
+    skipped : tuple of dict
+        Passes skipped with ``on_infeasible: skip``: ``direction``, ``at``, ``reason``.
+    summary : dict
+        The ``summary.json`` document.
+    out_dir : Path or None
+        Where the outputs were written (None with ``write=False``).
+    """
+
+    config: PipelineConfig
+    surface: Surface
+    passes: tuple[PassOutcome, ...]
+    skipped: tuple[dict, ...]
     summary: dict
     out_dir: Path | None
 
@@ -98,14 +124,10 @@ class _Stages:
 
 def _say(progress, message):
     if progress:
-        import sys
-
         print(f"camkit: {message}", file=sys.stderr, flush=True)
 
 
 def _config(pipeline, out_dir):
-    from camkit.io.pipeline_config import PipelineConfig, load_pipeline, pipeline_from_dict
-
     if isinstance(pipeline, PipelineConfig):
         return pipeline
     if isinstance(pipeline, dict):
@@ -115,8 +137,6 @@ def _config(pipeline, out_dir):
 
 def _check_output_dir(config):
     """Fail before planning if the output directory cannot be written."""
-    import os
-
     target = Path(config.output.dir)
     key = "output.dir"
     if target.exists() and not target.is_dir():
@@ -144,30 +164,34 @@ def _check_passes(config, surface):
 
 
 @dataclass(frozen=True, eq=False)
-class _Context:
-    """What every pass of a run shares: the surface, the cutter, the checks, the limits."""
+class RunContext:
+    """What every pass of a run shares.
 
-    config: object
-    surface: object
-    side: float
-    cutter: object
-    scene: object
-    checker: object
-    settings: object
+    Attributes
+    ----------
+    config : PipelineConfig
+    verifier : Verifier
+        Surface, cutter, checks and the exact motion's limits.
+    settings : PassSettings
+    interpolation : RationalInterpolation
+    apt_tol : float
+        The share of ``gouge_tolerance`` kept for the machine's linear interpolation.
+    """
+
+    config: PipelineConfig
+    verifier: Verifier
+    settings: PassSettings
+    interpolation: RationalInterpolation
     apt_tol: float
 
+    @property
+    def surface(self) -> Surface:
+        return self.verifier.surface
 
-def _context(config, progress=False, stages=None):
-    from camkit.cutter import FlatEndCutter
-    from camkit.io.surface_file import load_surface
-    from camkit.toolpath.frames import tool_side_sign
-    from camkit.toolpath.orientation import OrientationRules
-    from camkit.toolpath.plan import PassSettings
-    from camkit.verify.distance import SurfaceDistance
-    from camkit.verify.interference import InterferenceChecker
-    from camkit.verify.motion_check import Limits
-    from camkit.verify.scene import CollisionScene
 
+def run_context(config: PipelineConfig, progress: bool = False,
+                stages: _Stages | None = None) -> RunContext:
+    """Load the surface of a validated config and build its verifier and pass settings."""
     stages = stages or _Stages()
     t = time.perf_counter()
     op = config.operation
@@ -179,36 +203,27 @@ def _context(config, progress=False, stages=None):
     cutter = FlatEndCutter(config.cutter.radius, config.cutter.length)
     apt_tol = APT_FRACTION * op.gouge_tolerance
     limits = Limits(deviation=op.tolerance - apt_tol, gouge=op.gouge_tolerance - apt_tol)
-    side = tool_side_sign(surface, op.tool_side)
     stages.add("load", t)
     t = time.perf_counter()
     _say(progress, "tessellating the surface and building the collision scene")
-    scene = CollisionScene.build(surface, side, limits.gouge, cutter.radius)
-    checker = InterferenceChecker(SurfaceDistance(surface, side), cutter,
-                                  InterferenceChecker.rim_points_for(cutter.radius, limits.gouge))
+    verifier = build_verifier(surface, cutter, limits, op.tool_side)
     stages.add("scene", t)
-    rules = OrientationRules.from_operation(op)
-    settings = PassSettings(op.cc_tolerance, limits, rules, op.max_iterations,
-                            op.samples_per_segment, op.end_condition, smooth=op.smooth_postures,
-                            confirm_tolerance=apt_tol)
-    return _Context(config, surface, side, cutter, scene, checker, settings, apt_tol)
+    settings = PassSettings(op.cc_tolerance, OrientationRules.from_operation(op),
+                            op.max_iterations, op.samples_per_segment,
+                            smooth=op.smooth_postures)
+    interpolation = RationalInterpolation(op.end_condition, confirm_tolerance=apt_tol)
+    return RunContext(config, verifier, settings, interpolation, apt_tol)
 
 
-def _plan_one(ctx, at, progress=False):
+def _plan_one(ctx: RunContext, at, progress=False):
     """Plan, verify and sample one pass: ``(PassOutcome or skipped dict, stage times)``."""
-    from camkit.post.sampling import machine_samples
-    from camkit.toolpath.frames import PassCurve
-    from camkit.toolpath.plan import plan_pass
-    from camkit.verify.motion_check import Limits, verify_polyline
-
-    op, cutter = ctx.config.operation, ctx.cutter
+    op = ctx.config.operation
     times = {}
     t = time.perf_counter()
-    curve = PassCurve(ctx.surface, op.direction, float(at), ctx.side)
-    band = ctx.scene.near(curve.points(np.linspace(*curve.domain, PASS_BAND_POINTS)),
-                          PASS_REACH * cutter.radius)
+    curve = PassCurve(ctx.surface, op.direction, float(at), ctx.verifier.side)
+    band = ctx.verifier.for_pass(curve)
     try:
-        res = plan_pass(curve, cutter, ctx.checker, band, ctx.settings,
+        res = plan_pass(curve, band, ctx.settings, ctx.interpolation,
                         progress=(lambda m: _say(progress, m)) if progress else None)
     except InfeasibleError as e:
         if op.on_infeasible != "skip":
@@ -218,12 +233,12 @@ def _plan_one(ctx, at, progress=False):
         return {"direction": op.direction, "at": float(at), "reason": str(e)}, times
     times["plan"] = time.perf_counter() - t
     t = time.perf_counter()
-    x = machine_samples(res.motion, cutter.radius, ctx.apt_tol)
+    x = machine_samples(res.motion, band.cutter.radius, ctx.apt_tol)
     tips, axes = res.motion.tip_axis(x)
     axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
     apt_limits = Limits(deviation=op.tolerance, gouge=op.gouge_tolerance)
-    apt_check = verify_polyline(tips, axes, curve, ctx.checker, band, cutter, apt_limits,
-                                APT_CHECK_SAMPLES, len(res.check.fit_w) - 1)
+    apt_check = band.verify_polyline(tips, axes, curve, APT_CHECK_SAMPLES,
+                                     len(res.check.fit_w) - 1, apt_limits)
     if not apt_check.ok:
         raise InfeasibleError(
             f"pass {op.direction}={float(at):g}: the GOTO poly-line a machine follows breaks "
@@ -231,7 +246,7 @@ def _plan_one(ctx, at, progress=False):
             f"{apt_check.max_collision:.3g}, deviation {apt_check.max_deviation:.3g}) although "
             f"the motion's own checks passed; lower gouge_tolerance or report this case")
     times["post"] = time.perf_counter() - t
-    return PassOutcome(res, x, tips, axes, apt_check, band.has_gouge_mesh), times
+    return PassOutcome(res, x, tips, axes, apt_check, band.fcl_swept_bottom), times
 
 
 #: Per worker process: the context of the config it planned last (FCL objects cannot be
@@ -243,12 +258,35 @@ def _plan_job(config, at):
     """One pass in a worker process (executor / Dask task)."""
     ctx = _WORKER_CONTEXT.get("ctx")
     if ctx is None or ctx.config != config:
-        ctx = _context(config)
+        ctx = run_context(config)
         _WORKER_CONTEXT["ctx"] = ctx
     return _plan_one(ctx, at)
 
 
-def plan(config, progress=False, executor=None):
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """The planned and verified passes of a run, before anything is written.
+
+    Attributes
+    ----------
+    surface : Surface
+    outcomes : tuple of PassOutcome
+    skipped : tuple of dict
+        As :attr:`RunResult.skipped`.
+    stages : _Stages
+        Wall-clock time per stage.
+    links : dict
+        The checks of the non-cutting moves (see :func:`_check_links`).
+    """
+
+    surface: Surface
+    outcomes: tuple[PassOutcome, ...]
+    skipped: tuple[dict, ...]
+    stages: _Stages
+    links: dict
+
+
+def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
     """Plan and verify every pass of a validated config (no files written).
 
     Parameters
@@ -261,13 +299,10 @@ def plan(config, progress=False, executor=None):
 
     Returns
     -------
-    surface, outcomes, skipped, stages, links
-        ``links``: the checks of the non-cutting moves (see :func:`_check_links`).
+    Plan
     """
-    from camkit.verify.motion_check import Limits
-
     stages = _Stages()
-    ctx = _context(config, progress, stages)
+    ctx = run_context(config, progress, stages)
     op = config.operation
     if executor is None:
         results = [_plan_one(ctx, at, progress) for at in op.passes]
@@ -281,16 +316,15 @@ def plan(config, progress=False, executor=None):
         (outcomes if isinstance(item, PassOutcome) else skipped).append(item)
     if outcomes:
         t = time.perf_counter()
-        links = _check_links(outcomes, ctx.scene, ctx.checker, ctx.cutter,
-                             config.output.rapid_clearance,
+        links = _check_links(outcomes, ctx.verifier, config.output.rapid_clearance,
                              Limits(deviation=op.tolerance, gouge=op.gouge_tolerance))
         stages.add("post", t)
     else:
         links = {"moves": 0, "samples": 0, "max_intrusion": 0.0}
-    return ctx.surface, tuple(outcomes), tuple(skipped), stages, links
+    return Plan(ctx.surface, tuple(outcomes), tuple(skipped), stages, links)
 
 
-def _check_links(outcomes, scene, checker, cutter, clearance, limits):
+def _check_links(outcomes, verifier: Verifier, clearance, limits: Limits):
     """Check the non-cutting moves of the APT program: approach, plunge, retract, links.
 
     Each move is the machine's linear move (tip on the line, axis on the great circle)
@@ -301,9 +335,6 @@ def _check_links(outcomes, scene, checker, cutter, clearance, limits):
     InfeasibleError
         Naming the first move that does.
     """
-    from camkit.post.sampling import interpolate_tip_axis, pose_matrices
-    from camkit.verify.motion_check import check_poses
-
     moves = []
     for i, o in enumerate(outcomes):
         up0, up1 = o.tips[0] + clearance * o.axes[0], o.tips[-1] + clearance * o.axes[-1]
@@ -315,14 +346,15 @@ def _check_links(outcomes, scene, checker, cutter, clearance, limits):
                           n.tips[0] + clearance * n.axes[0], n.axes[0]))
     worst, samples = 0.0, 0
     for name, ta, aa, tb, ab in moves:
-        k = max(2, int(np.ceil(np.linalg.norm(tb - ta) / (LINK_SPACING * cutter.radius))) + 1)
+        k = max(2, int(np.ceil(np.linalg.norm(tb - ta) / (LINK_SPACING * verifier.cutter.radius)))
+                + 1)
         s = np.linspace(0.0, 1.0, k)
 
         def pose_at(si, ta=ta, aa=aa, tb=tb, ab=ab):
             tt, ax = interpolate_tip_axis(ta, aa, tb, ab, si)
             return pose_matrices(tt, ax)
 
-        x, checks, _ = check_poses(pose_at, s, checker, scene, cutter, limits)
+        x, checks, _ = verifier.check_poses(pose_at, s, limits)
         samples += len(x)
         depth = np.maximum(checks.gouge, checks.collision)
         # the plunge ends on the CC point and the retract starts there: that contact is
@@ -335,20 +367,21 @@ def _check_links(outcomes, scene, checker, cutter, clearance, limits):
     return {"moves": len(moves), "samples": samples, "max_intrusion": worst}
 
 
-def _pass_summary(o):
+def _pass_summary(o: PassOutcome):
     r, c, a = o.result, o.result.check, o.apt_check
+    cls = r.cls
     return {
-        "direction": r.direction, "at": r.at, "n_cl": int(len(r.w)),
+        "direction": r.direction, "at": r.at, "n_cl": int(len(cls)),
         "n_modifications": r.n_modifications, "max_gouge": c.max_gouge,
         "max_deviation": c.max_deviation, "collisions": c.collisions,
         "max_collision_depth": c.max_collision,
-        "lead_deg": [float(r.lead.min()), float(r.lead.max())],
-        "tilt_deg": [float(r.tilt.min()), float(r.tilt.max())],
+        "lead_deg": [float(cls.lead.min()), float(cls.lead.max())],
+        "tilt_deg": [float(cls.tilt.min()), float(cls.tilt.max())],
         "samples_checked": int(len(c.x)),
         "fcl_swept_bottom": bool(o.fcl_swept_bottom),
         "initial": {"n_cl": int(len(r.initial_w)),
                     "default_posture_gouging_cl": int(np.count_nonzero(
-                        r.initial_default_gouge > 0.1 * c.limits.gouge))},
+                        r.initial_default_gouge > CL_GOUGE_FRACTION * c.limits.gouge))},
         "rounds": [dict(rd.__dict__) for rd in r.rounds],
         "apt": {"n_goto": int(len(o.tips)), "max_gouge": a.max_gouge,
                 "max_deviation": a.max_deviation, "collisions": a.collisions,
@@ -356,7 +389,7 @@ def _pass_summary(o):
     }
 
 
-def summarise(config, outcomes, skipped, stages, links):
+def summarise(config: PipelineConfig, outcomes, skipped, stages: _Stages, links: dict) -> dict:
     """The ``summary.json`` document (FORMATS.md section 7)."""
     op = config.operation
     return {
@@ -378,10 +411,10 @@ def _cl_csv(outcomes):
     rows = ["pass,index,knot,cc_u,cc_v,cc_x,cc_y,cc_z,tip_x,tip_y,tip_z,axis_i,axis_j,axis_k,"
             "lead_deg,tilt_deg"]
     for p, o in enumerate(outcomes):
-        r = o.result
+        r, c = o.result, o.result.cls
         tips, axes = r.motion.tip_axis(r.motion.knots)
-        for k in range(len(r.w)):
-            vals = [r.motion.knots[k], *r.cc_uv[k], *r.cc[k], *tips[k], *axes[k], r.lead[k], r.tilt[k]]
+        for k in range(len(c)):
+            vals = [r.motion.knots[k], *c.uv[k], *c.cc[k], *tips[k], *axes[k], c.lead[k], c.tilt[k]]
             rows.append(f"{p},{k}," + ",".join(repr(float(v)) for v in vals))
     return "\n".join(rows) + "\n"
 
@@ -392,16 +425,12 @@ def write_outputs(config, outcomes, summary, out_dir, extra=None):
     ``extra(tmp_dir)``, if given, writes more files (the report) into the same temporary
     directory, so that they are published with the rest or not at all.
     """
-    from camkit.io.atomic import atomic_output_dir
-    from camkit.io.motion_file import CutterLocation, PassRecord, write_motion
-    from camkit.post.apt import write_apt
-
     records = []
     for o in outcomes:
-        r = o.result
+        r, c = o.result, o.result.cls
         tips, axes = r.motion.tip_axis(r.motion.knots)
-        cls = tuple(CutterLocation(tips[k], axes[k], r.cc[k], r.cc_uv[k], float(r.lead[k]),
-                                   float(r.tilt[k])) for k in range(len(r.w)))
+        cls = tuple(CutterLocation(tips[k], axes[k], c.cc[k], c.uv[k], float(c.lead[k]),
+                                   float(c.tilt[k])) for k in range(len(c)))
         records.append(PassRecord(r.direction, r.at, r.motion, cls))
     with atomic_output_dir(out_dir) as tmp:
         write_motion(tmp / "motion.json", records, config.cutter, config.units)
@@ -437,13 +466,15 @@ def run(pipeline, out_dir=None, progress=False, write=True, executor=None):
     config = _config(pipeline, out_dir)
     if write:
         _check_output_dir(config)
-    surface, outcomes, skipped, stages, links = plan(config, progress=progress, executor=executor)
+    planned = plan(config, progress=progress, executor=executor)
+    outcomes = planned.outcomes
     if not outcomes:
         raise InfeasibleError("no pass could be machined safely: "
-                              + "; ".join(s["reason"] for s in skipped))
+                              + "; ".join(s["reason"] for s in planned.skipped))
     target = Path(config.output.dir)
-    summary = summarise(config, outcomes, skipped, stages, links)
-    result = RunResult(config, surface, outcomes, tuple(skipped), summary, target if write else None)
+    summary = summarise(config, outcomes, planned.skipped, planned.stages, planned.links)
+    result = RunResult(config, planned.surface, outcomes, planned.skipped, summary,
+                       target if write else None)
     if write:
         report = None
         if config.output.report:

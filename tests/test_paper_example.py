@@ -14,8 +14,12 @@ import pytest
 
 import camkit
 import independent as ind
+from camkit.cutter import FlatEndCutter
+from camkit.geometry.dualquat import dq_to_matrix
+from camkit.toolpath.cc_points import cc_parameters
 from camkit.toolpath.frames import PassCurve, tool_side_sign
 from camkit.toolpath.orientation import OrientationRules, orient
+from camkit.verify.verifier import Limits, build_verifier
 
 ROOT = Path(__file__).resolve().parents[1]
 PIPELINE = ROOT / "pipelines" / "paper_example.yaml"
@@ -112,23 +116,15 @@ def test_toolpath_apt_is_gouge_free_and_within_tolerance(run, design):
 def test_paper_fig8a_fixed_lead_gouges_and_the_correction_removes_it(run, design):
     """With lambda = 5 deg held fixed the CLs gouge (Fig. 8a); the corrected ones do not."""
     s, side = design["surface"], design["side"]
-    from camkit.cutter import FlatEndCutter
-    from camkit.toolpath.cc_points import cc_parameters
-    from camkit.verify.distance import SurfaceDistance
-    from camkit.verify.interference import InterferenceChecker
-    from camkit.verify.scene import CollisionScene
-
     curve = PassCurve(s, "v", 0.3, side)
-    cutter = FlatEndCutter(R, L)
-    checker = InterferenceChecker(SurfaceDistance(s, side), cutter)
-    scene = CollisionScene.build(s, side, 0.00075, R)
+    verifier = build_verifier(s, FlatEndCutter(R, L), Limits(deviation=TOL, gouge=0.00075))
+    assert verifier.side == side
     w = cc_parameters(curve, 0.05)
-    fixed = orient(curve, w, cutter, checker, scene, 1e-4, OrientationRules.defaults(), correct=False)
-    corrected = orient(curve, w, cutter, checker, scene, 1e-4, OrientationRules.defaults())
+    fixed = orient(curve, w, verifier, 1e-4, OrientationRules.defaults(), correct=False)
+    corrected = orient(curve, w, verifier, 1e-4, OrientationRules.defaults())
     assert np.count_nonzero(fixed.gouge > GOUGE_TOL) >= 3
     assert corrected.feasible.all() and corrected.gouge.max() <= 1e-4
     # the same by the independent route, on the CL poses themselves
-    from camkit.geometry.dualquat import dq_to_matrix
     for ori, gouges in ((fixed, True), (corrected, False)):
         m = dq_to_matrix(ori.poses)
         over = ind.overcut(*design["band"], m[:, :3, 3], m[:, :3, 2], R, L, reach=1.05 * R)

@@ -52,8 +52,8 @@ def test_concave_cylinder_needs_sin_lead_at_least_r_over_R(tmp_path):
     exact = np.degrees(np.arcsin(R / Rc))                      # 8.63 deg
     # every CL whose bottom lies on the surface (all but the first, which hangs over the
     # start edge) leans at least the exact lead, and the search stops at the first step
-    assert np.all(np.sin(np.radians(r.lead[1:])) >= R / Rc)
-    assert r.lead[1:].max() <= exact + 1.0 + 1e-9
+    assert np.all(np.sin(np.radians(r.cls.lead[1:])) >= R / Rc)
+    assert r.cls.lead[1:].max() <= exact + 1.0 + 1e-9
     # with the default lead of 5 deg the CLs gouge
     assert r.initial_default_gouge.max() > 0.001
     independent_check(res, surfaces.concave_cylinder(R=Rc))
@@ -62,7 +62,7 @@ def test_concave_cylinder_needs_sin_lead_at_least_r_over_R(tmp_path):
 def test_concave_cylinder_curvature_mode_starts_at_the_local_minimum(tmp_path):
     Rc = 2.0
     res = camkit.run(pipeline(tmp_path, surfaces.concave_cylinder(R=Rc), 0.5, orientation="curvature"))
-    lead = res.passes[0].result.lead[1:]
+    lead = res.passes[0].result.cls.lead[1:]
     exact = np.degrees(np.arcsin(R / Rc))
     assert np.all(lead >= exact) and np.all(lead <= exact + 1.0)
     independent_check(res, surfaces.concave_cylinder(R=Rc))
@@ -74,7 +74,7 @@ def test_saddle(tmp_path):
     # order; the feed is convex, so the exact check admits a lead a little below that
     r = res.passes[0].result
     assert r.initial_default_gouge.max() > 0.0005       # 5 deg gouges
-    assert np.all(r.lead[1:] >= np.degrees(np.arcsin(0.5 * R)) - 1.0)
+    assert np.all(r.cls.lead[1:] >= np.degrees(np.arcsin(0.5 * R)) - 1.0)
     independent_check(res, surfaces.saddle())
 
 
@@ -92,7 +92,7 @@ def test_steep_wall_shank_collides_and_is_corrected(tmp_path):
     # the default posture collides with its shank, its bottom does not gouge
     assert r.initial_default_collision.max() > 0.05
     assert r.initial_default_gouge.max() < 1e-6
-    assert np.any(np.abs(r.tilt) > 0)                          # leaned away with the tilt
+    assert np.any(np.abs(r.cls.tilt) > 0)                          # leaned away with the tilt
     assert res.summary["passes"][0]["collisions"] == 0
     independent_check(res, wall)
 
@@ -113,7 +113,7 @@ def test_smoothed_postures_are_uniform_and_safe(tmp_path):
     plain = camkit.run(dict(cfg, operation={"direction": "v", "passes": [0.3], "smooth_postures": False}),
                        write=False)
     smooth = camkit.run(cfg)
-    lp, ls = plain.passes[0].result.lead, smooth.passes[0].result.lead
+    lp, ls = plain.passes[0].result.cls.lead, smooth.passes[0].result.cls.lead
     assert np.ptp(ls) < np.ptp(lp)                               # calmer postures
     assert smooth.summary["passes"][0]["max_gouge"] <= 0.001
 

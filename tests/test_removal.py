@@ -133,7 +133,7 @@ def test_mesh_deviation_agrees_with_analytic(clean_sim):
     GOTO step. On the flat-bottom contacts (where both are in band) they agree within the
     simulation's resolution (99 %) and within 3x it everywhere (the excess factor is the
     rim's facet error seen along a ray nearly tangent to the disc's edge)."""
-    from camkit.post.sampling import interpolate_tip_axis
+    from camkit.motion.linear import interpolate_tip_axis
     from camkit.removal.compare import analytic_deviation
 
     sim, dm, p = clean_sim
@@ -183,6 +183,10 @@ def test_machine_rejects_bad_cutter(paper_run):
                 -1.0, 1.0)
 
 
+#: Largest difference of the deviation maps of a tiled and an untiled simulation.
+TILE_AGREEMENT = 1e-7
+
+
 def test_tiles_give_the_same_machined_stock(paper_run, clean_sim):
     """2 x 2 tiles (overlapping, glued by one union) == one tile, seams included."""
     from camkit.removal._mesh import to_trimesh
@@ -200,4 +204,6 @@ def test_tiles_give_the_same_machined_stock(paper_run, clean_sim):
     assert sim2.removed_volume == pytest.approx(sim1.removed_volume, rel=1e-6)
     dm2 = deviation_map(sim2.mesh, s, side, n=161, band=dm1.band,
                         stock_mesh=to_trimesh(stock))
-    assert np.nanmax(np.abs(dm2.deviation - dm1.deviation)) < 1e-9
+    # manifold3d 4 re-triangulates seams of a union, so the tiles agree to its float
+    # noise (1.3e-8 seen), far below the comparison's resolution (~6e-4)
+    assert np.nanmax(np.abs(dm2.deviation - dm1.deviation)) < TILE_AGREEMENT

@@ -54,7 +54,7 @@ def _true_depth(tips, axes):
     A surface point p inside a cutter leaves it downward through the flat bottom at
     depth ((p - tip) . a) / (n . a)."""
     import camkit
-    from camkit.post.sampling import interpolate_tip_axis
+    from camkit.motion.linear import interpolate_tip_axis
     from camkit.toolpath.frames import tool_side_sign
 
     s = camkit.load_surface(SURFACE)

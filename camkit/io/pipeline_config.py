@@ -47,6 +47,9 @@ import yaml
 
 from camkit.errors import InputError
 from camkit.io.files import read_user_text
+from camkit.options import (CUTTER_TYPES, DEFAULT_OUTPUT_ROOT, DEFAULT_UNITS, DIRECTIONS,
+                            END_CONDITIONS, ON_INFEASIBLE, OPERATION_DEFAULTS, ORIENTATIONS,
+                            OUTPUT_DEFAULTS, STRATEGIES, TOOL_SIDES, UNIT_ALIASES, UNITS)
 
 __all__ = ["CutterSpec", "OperationSpec", "OutputSpec", "PipelineConfig",
            "load_pipeline", "pipeline_from_dict", "MAX_PIPELINE_BYTES",
@@ -62,16 +65,6 @@ MAX_SAMPLES_PER_SEGMENT = 4096
 MAX_ITERATIONS = 1000
 MAX_PASSES = 100_000
 
-UNITS = ("mm", "inch")
-UNIT_ALIASES = {"in": "inch"}
-CUTTER_TYPES = ("flat_end",)
-STRATEGIES = ("isoparametric",)
-DIRECTIONS = ("u", "v")
-TOOL_SIDES = ("auto", "+normal", "-normal")
-ORIENTATIONS = ("search", "curvature")
-ON_INFEASIBLE = ("error", "skip")
-END_CONDITIONS = ("bessel", "natural")
-DEFAULT_OUTPUT_ROOT = "out"
 
 TOP_KEYS = ("name", "units", "surface", "cutter", "operation", "output")
 CUTTER_KEYS = ("type", "radius", "length")
@@ -103,25 +96,25 @@ class CutterSpec:
 class OperationSpec:
     """The finishing operation (angles in degrees, tolerances in model units)."""
 
-    strategy: str = "isoparametric"
-    direction: str = "v"
+    strategy: str = OPERATION_DEFAULTS["strategy"]
+    direction: str = OPERATION_DEFAULTS["direction"]
     passes: tuple[float, ...]
-    cc_tolerance: float = 0.05
-    tolerance: float = 0.01
-    gouge_tolerance: float = 0.001
-    lead: float = 5.0
-    tilt: float = 0.0
-    max_lead: float = 60.0
-    max_tilt: float = 60.0
-    lead_step: float = 1.0
-    tilt_step: float = 5.0
-    tool_side: str = "auto"
-    orientation: str = "search"
-    max_iterations: int = 10
-    samples_per_segment: int = 16
-    on_infeasible: str = "error"
-    end_condition: str = "bessel"
-    smooth_postures: bool = True
+    cc_tolerance: float = OPERATION_DEFAULTS["cc_tolerance"]
+    tolerance: float = OPERATION_DEFAULTS["tolerance"]
+    gouge_tolerance: float = OPERATION_DEFAULTS["gouge_tolerance"]
+    lead: float = OPERATION_DEFAULTS["lead"]
+    tilt: float = OPERATION_DEFAULTS["tilt"]
+    max_lead: float = OPERATION_DEFAULTS["max_lead"]
+    max_tilt: float = OPERATION_DEFAULTS["max_tilt"]
+    lead_step: float = OPERATION_DEFAULTS["lead_step"]
+    tilt_step: float = OPERATION_DEFAULTS["tilt_step"]
+    tool_side: str = OPERATION_DEFAULTS["tool_side"]
+    orientation: str = OPERATION_DEFAULTS["orientation"]
+    max_iterations: int = OPERATION_DEFAULTS["max_iterations"]
+    samples_per_segment: int = OPERATION_DEFAULTS["samples_per_segment"]
+    on_infeasible: str = OPERATION_DEFAULTS["on_infeasible"]
+    end_condition: str = OPERATION_DEFAULTS["end_condition"]
+    smooth_postures: bool = OPERATION_DEFAULTS["smooth_postures"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -129,9 +122,9 @@ class OutputSpec:
     """Where and how the results are written."""
 
     dir: Path
-    report: bool = False
-    feedrate: float = 1000.0
-    rapid_clearance: float = 5.0
+    report: bool = OUTPUT_DEFAULTS["report"]
+    feedrate: float = OUTPUT_DEFAULTS["feedrate"]
+    rapid_clearance: float = OUTPUT_DEFAULTS["rapid_clearance"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -148,7 +141,7 @@ class PipelineConfig:
     operation: OperationSpec
     output: OutputSpec
     source: Path
-    units: str = "mm"
+    units: str = DEFAULT_UNITS
 
 
 def _defaults(cls) -> dict:

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from camkit.options import SURFACE_TYPES, SURFACE_UNITS, UNIT_ALIASES
 from camkit.errors import InputError
 from camkit.io.files import read_user_text
 from camkit.geometry.surface import Surface
@@ -42,10 +43,9 @@ MAX_FILE_BYTES = 50 * 1024 * 1024
 SURFACE_KEYS = ("name", "description", "units", "type", "degree", "control_points",
                 "weights", "knots_u", "knots_v")
 MODEL_KEYS = ("name", "description", "units", "patches")
-SURFACE_TYPES = ("bezier", "bspline", "nurbs")
-UNITS = ("mm", "inch", "m")
-#: Accepted spellings normalised to one of UNITS (the teapot data says "in").
-UNIT_ALIASES = {"in": "inch"}
+#: Units a surface file may declare; spellings normalised by UNIT_ALIASES (the teapot
+#: data says "in").
+UNITS = SURFACE_UNITS
 _SUFFIXES = (".json", ".yaml", ".yml")
 
 

@@ -26,13 +26,15 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_banded
 
+from camkit import options
 from camkit.errors import MotionError
 from camkit.geometry import dualquat as dqm
 from camkit.motion.rational_motion import RationalMotion
 
 __all__ = ["interpolate_poses", "pose_knots", "END_CONDITIONS"]
 
-END_CONDITIONS = ("bessel", "natural")
+#: Re-exported from :mod:`camkit.options`.
+END_CONDITIONS = options.END_CONDITIONS
 
 
 def pose_knots(dq, characteristic_length):

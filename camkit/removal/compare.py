@@ -118,7 +118,7 @@ def grid_regions(mask2d, values2d, uv2d, points2d, sign):
 UNTOUCHED_TOL = 1e-3
 
 
-def deviation_map(machined_mesh, surface, side, n=201, band=None, gouge_tolerance=0.001,
+def deviation_map(machined_mesh, surface, side, n=201, *, band, gouge_tolerance=0.001,
                   tolerance=0.01, bins=60, stock_mesh=None, progress=False):
     """Signed deviation of ``machined_mesh`` from ``surface`` on an ``n`` x ``n`` grid.
 
@@ -130,8 +130,9 @@ def deviation_map(machined_mesh, surface, side, n=201, band=None, gouge_toleranc
         +1/-1, the tool side as a multiple of ``Su x Sv``.
     n : int or (int, int)
         Grid points per parameter direction.
-    band : float, optional
-        Half-width of the band (default ``max(10 * tolerance, 3 * gouge_tolerance)``).
+    band : float
+        Half-width of the band (:func:`camkit.options.comparison_band` is the default the
+        command line and the report use).
     gouge_tolerance, tolerance : float
         Limits for the counts and regions.
     stock_mesh : trimesh.Trimesh, optional
@@ -152,8 +153,6 @@ def deviation_map(machined_mesh, surface, side, n=201, band=None, gouge_toleranc
                                         faces=np.asarray(machined_mesh.faces), process=False)
     nu, nv = (n, n) if np.ndim(n) == 0 else tuple(int(x) for x in n)
     gouge_tolerance, tolerance = float(gouge_tolerance), float(tolerance)
-    if band is None:
-        band = max(10.0 * tolerance, 3.0 * gouge_tolerance)
     band = float(band)
     side = 1.0 if side >= 0 else -1.0
     (u0, u1), (v0, v1) = surface.domain

@@ -44,6 +44,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from camkit.motion.linear import axis_frames, interpolate_tip_axis
+
 __all__ = ["SimulationResult", "machine", "cutter_slab_points", "coarsen_poses",
            "DEFAULT_SEGMENTS"]
 
@@ -108,21 +110,13 @@ def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def _perp_frames(axes):
-    """Two unit vectors perpendicular to each axis (a continuous choice per pass)."""
-    ref = np.where(np.abs(axes[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
-    e1 = _unit(np.cross(axes, ref))
-    e2 = np.cross(axes, e1)
-    return e1, e2
-
-
 def cutter_slab_points(tips, axes, radius, reach, segments=DEFAULT_SEGMENTS):
     """Vertices ``(n, 2*segments, 3)`` of the circumscribed cutter slab at each pose:
     the bottom polygon at the tip and the top polygon ``reach`` (scalar or ``(n,)``)
     up the axis."""
     tips = np.asarray(tips, float)
     axes = _unit(np.asarray(axes, float))
-    e1, e2 = _perp_frames(axes)
+    e1, e2 = axis_frames(axes)
     theta = 2.0 * np.pi * (np.arange(segments) + 0.5) / segments
     rr = radius / math.cos(math.pi / segments)
     ring = rr * (np.cos(theta)[None, :, None] * e1[:, None, :]
@@ -134,8 +128,6 @@ def cutter_slab_points(tips, axes, radius, reach, segments=DEFAULT_SEGMENTS):
 
 
 def _slerp(a, b, s):
-    from camkit.post.sampling import interpolate_tip_axis
-
     return interpolate_tip_axis(np.zeros_like(a), a, np.zeros_like(b), b, s)[1]
 
 
@@ -209,7 +201,7 @@ def _stock_reach(tips, axes, radius, length, stock_mesh, rim=8):
     """Per pose: the highest exit of the stock along rays up the axis from the centre
     and ``rim`` points of the bottom circle (``length`` if a ray is still inside)."""
     n = len(tips)
-    e1, e2 = _perp_frames(axes)
+    e1, e2 = axis_frames(axes)
     th = 2 * np.pi * np.arange(rim) / rim
     offs = np.concatenate([np.zeros((n, 1, 3)),
                            radius * (np.cos(th)[None, :, None] * e1[:, None]

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from camkit.errors import InputError
+from camkit.options import comparison_band
 
 __all__ = ["verify_apt", "report_run", "make_stock", "simulate_and_compare",
            "VERIFY_FORMAT"]
@@ -131,8 +132,7 @@ def verify_apt(surface_path, apt_path, radius, length, stock=None, out_dir=None,
     margin : float, optional
         Offset thickness / box margin.
     band : float, optional
-        Comparison band (default ``max(10 tolerance, 20 gouge_tolerance)``, at most
-        ``radius / 3``).
+        Comparison band (default :func:`camkit.options.comparison_band`).
     grid : int
         Deviation grid points per parameter direction.
 
@@ -167,7 +167,7 @@ def verify_apt(surface_path, apt_path, radius, length, stock=None, out_dir=None,
         raise InputError("the APT program has no cutting GOTO", source=str(apt_path))
     side = tool_side_sign(surface, "auto")
     if band is None:
-        band = min(max(10.0 * tolerance, 20.0 * gouge_tolerance), radius / 3.0)
+        band = comparison_band(tolerance, gouge_tolerance, radius)
     band = _positive("band", band)
     stock_m, stock_desc = make_stock(surface, side, stock, margin, radius)
     sim_res, dmap = simulate_and_compare(surface, side, stock_m, passes, radius, length,
@@ -265,7 +265,7 @@ def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=20
     surface = result.surface
     side = tool_side_sign(surface, getattr(cfg.operation, "tool_side", "auto"))
     if band is None:
-        band = min(max(10.0 * tol, 20.0 * gt), radius / 3.0)
+        band = comparison_band(tol, gt, radius)
     stock_m, stock_desc = make_stock(surface, side, stock, margin, radius)
     passes = [(np.asarray(p.tips, float), np.asarray(p.axes, float)) for p in result.passes]
     sim_res, dmap = simulate_and_compare(surface, side, stock_m, passes, radius, length,

@@ -26,11 +26,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from camkit import options
 from camkit.geometry import dualquat as dqm
 
 __all__ = ["PassCurve", "tool_side_sign", "local_frames", "cutter_poses", "TOOL_SIDES"]
 
-TOOL_SIDES = ("auto", "+normal", "-normal")
+#: Re-exported from :mod:`camkit.options`.
+TOOL_SIDES = options.TOOL_SIDES
 
 #: Samples per direction of the grid that decides ``tool_side: auto``.
 AUTO_SIDE_GRID = 21

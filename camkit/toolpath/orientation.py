@@ -19,16 +19,20 @@ The search is vectorised over all CC points and over chunks of candidate leads.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from camkit.geometry import dualquat as dqm
-from camkit.toolpath.frames import cutter_poses, local_frames
+from camkit import options
+from camkit.toolpath.frames import PassCurve, cutter_poses, local_frames
 
-__all__ = ["OrientationRules", "Orientation", "orient", "check_postures", "local_min_lead",
-           "MODES"]
+if TYPE_CHECKING:  # the verifier is passed in; it imports this package's frames
+    from camkit.verify.verifier import Verifier
 
-MODES = ("search", "curvature")
+__all__ = ["OrientationRules", "Orientation", "orient", "local_min_lead", "MODES"]
+
+#: Re-exported from :mod:`camkit.options`.
+MODES = options.ORIENTATIONS
 #: Candidate leads checked together per CC point in one vectorised round.
 LEAD_CHUNK = 8
 #: Margin on the local condition, as a fraction of ``sin(lambda) / r``.
@@ -40,7 +44,7 @@ LOCAL_SCAN_STEP = 0.1
 @dataclass(frozen=True)
 class OrientationRules:
     """Default posture, machine limits and steps, in degrees (the ``operation`` keys of a
-    pipeline, whose defaults live in :class:`camkit.io.pipeline_config.OperationSpec`)."""
+    pipeline, whose defaults live in :data:`camkit.options.OPERATION_DEFAULTS`)."""
 
     lead: float
     tilt: float
@@ -59,9 +63,9 @@ class OrientationRules:
     @classmethod
     def defaults(cls):
         """The rules of a pipeline that sets none of the posture keys."""
-        from camkit.io.pipeline_config import OperationSpec
-
-        return cls.from_operation(OperationSpec(passes=(0.0,)))
+        d = options.OPERATION_DEFAULTS
+        return cls(d["lead"], d["tilt"], d["max_lead"], d["max_tilt"], d["lead_step"],
+                   d["tilt_step"], d["orientation"])
 
     def tilts(self):
         """Tilts in the order they are tried: default, then +-1, +-2 ... steps."""
@@ -140,24 +144,8 @@ def local_min_lead(curve, w, radius, tilt_deg, max_lead, lead=0.0):
     return np.where(ok.any(axis=1), lams[first], np.nan)
 
 
-def check_postures(curve, w, lead, tilt, cutter, checker, scene):
-    """Poses and exact gouge / collision depths of given postures at CC points ``C(w)``.
-
-    Returns
-    -------
-    poses : (m, 8) ndarray
-    gouge, collision : (m,) ndarray
-    """
-    origin, rot = local_frames(curve, np.atleast_1d(np.asarray(w, dtype=float)))
-    poses = cutter_poses(origin, rot, lead, tilt, cutter.radius)
-    mats = dqm.dq_to_matrix(poses)
-    side = scene.shank_hits(mats, cutter.radius, checker.side_z_min, cutter.length)
-    res = checker.check(mats, side_mask=side)
-    return poses, res.gouge, res.collision
-
-
-def orient(curve, w, cutter, checker, scene, gouge_limit, rules: OrientationRules,
-           correct=True):
+def orient(curve: PassCurve, w, verifier: Verifier, gouge_limit: float,
+           rules: OrientationRules, correct: bool = True) -> Orientation:
     """Find the posture of each CC point ``C(w)`` (vectorised over CC points).
 
     Parameters
@@ -165,9 +153,8 @@ def orient(curve, w, cutter, checker, scene, gouge_limit, rules: OrientationRule
     curve : PassCurve
     w : (m,) array_like
         Running parameters of the CC points.
-    cutter : FlatEndCutter
-    checker : InterferenceChecker
-    scene : CollisionScene
+    verifier : Verifier
+        Checks each candidate posture (:meth:`Verifier.check_postures`).
     gouge_limit : float
         Largest admissible gouge or collision depth.
     rules : OrientationRules
@@ -192,7 +179,7 @@ def orient(curve, w, cutter, checker, scene, gouge_limit, rules: OrientationRule
     def measure(idx, lam, om):
         nonlocal tried
         tried += len(idx)
-        _, g, c = check_postures(curve, w[idx], lam, om, cutter, checker, scene)
+        _, g, c = verifier.check_postures(curve, w[idx], lam, om)
         return g, c
 
     g0, c0 = measure(np.arange(m), lead, tilt)
@@ -205,7 +192,7 @@ def orient(curve, w, cutter, checker, scene, gouge_limit, rules: OrientationRule
                 break
             start = np.full(todo.size, float(rules.lead))
             if rules.mode == "curvature":
-                loc = local_min_lead(curve, w[todo], cutter.radius, om, rules.max_lead, rules.lead)
+                loc = local_min_lead(curve, w[todo], verifier.cutter.radius, om, rules.max_lead, rules.lead)
                 start = np.where(np.isnan(loc), rules.lead, np.maximum(loc, rules.lead))
             n_steps = int(np.floor((rules.max_lead - rules.lead) / rules.lead_step + 1e-9)) + 1
             for first in range(0, n_steps, LEAD_CHUNK):
@@ -229,5 +216,5 @@ def orient(curve, w, cutter, checker, scene, gouge_limit, rules: OrientationRule
                         lead[p], tilt[p] = lam[j, ki[best]], om
                         gouge[p], collision[p] = g[best], c[best]
                         feasible[p] = True
-    poses = cutter_poses(origin, rot, lead, tilt, cutter.radius)
+    poses = cutter_poses(origin, rot, lead, tilt, verifier.cutter.radius)
     return Orientation(lead, tilt, feasible, poses, gouge, collision, g0, c0, tried)

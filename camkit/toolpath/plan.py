@@ -3,28 +3,32 @@
 1. CC points on the pass curve (Eqs. 11-12), :func:`~camkit.toolpath.cc_points.cc_parameters`;
 2. gouge- and collision-free CLs (Eq. 10 and the correction of 4.1.2),
    :func:`~camkit.toolpath.orientation.orient`;
-3. the C2 cubic rational motion through them (4.2),
-   :func:`~camkit.motion.interpolate.interpolate_poses`;
-4. verification along the whole motion (4.3.1), :func:`~camkit.verify.motion_check.verify_motion`,
-   and modification (4.3.2): for each failing segment the worst sample's CC-curve point
-   ``P(0, t)`` is projected onto the pass curve and becomes a supplementary CC point;
-   its CL is found as in step 2 and the motion is rebuilt. Repeat until the motion
-   passes, or stop at ``max_iterations`` with an :class:`~camkit.errors.InfeasibleError`
-   that says where and why.
+3. the path through them: the paper's C2 cubic rational motion (4.2), or any other
+   :class:`~camkit.toolpath.interpolation.Interpolation` (the benchmarks' linear path);
+4. verification along the whole path (4.3.1) by the
+   :class:`~camkit.verify.verifier.Verifier`, and modification (4.3.2): for each failing
+   CL interval the worst sample's CC-curve point ``P(0, t)`` is projected onto the pass
+   curve and becomes a supplementary CC point; its CL is found as in step 2 and the path
+   is rebuilt. Repeat until the path passes, or stop at ``max_iterations`` with an
+   :class:`~camkit.errors.InfeasibleError` that says where and why.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from camkit.errors import InfeasibleError
-from camkit.geometry import dualquat as dqm
-from camkit.motion.interpolate import interpolate_poses, pose_knots
+from camkit.motion.rational_motion import RationalMotion
+from camkit.options import OPERATION_DEFAULTS
 from camkit.toolpath.cc_points import cc_parameters
-from camkit.toolpath.frames import local_frames
-from camkit.toolpath.orientation import check_postures, orient
-from camkit.verify.motion_check import verify_motion
+from camkit.toolpath.cls import PassCLs
+from camkit.toolpath.frames import PassCurve
+from camkit.toolpath.interpolation import Interpolation, LinearPath, RationalInterpolation
+from camkit.toolpath.orientation import Orientation, OrientationRules, orient
+from camkit.verify.motion_check import MotionCheck
+from camkit.verify.verifier import Verifier
 
 __all__ = ["PassSettings", "PassResult", "Round", "plan_pass", "MIN_GAP_FRACTION"]
 
@@ -44,17 +48,29 @@ CL_GOUGE_FRACTION = 0.1
 
 @dataclass(frozen=True)
 class PassSettings:
-    """Everything a pass needs besides the geometry (lengths in model units)."""
+    """Everything a pass needs besides the geometry and the verifier.
+
+    Attributes
+    ----------
+    cc_tolerance : float
+        The paper's ``tau`` of Eqs. 11-12 (model units).
+    rules : OrientationRules
+    max_iterations : int
+        Verify-and-modify rounds after the first at most.
+    samples_per_segment : int
+        Pose samples per motion segment and fitness samples per CL interval.
+    correct : bool
+        False: keep the default posture and do not modify (the paper's Fig. 8a).
+    smooth : bool
+        Spread stronger postures to neighbours (:func:`_smooth`).
+    """
 
     cc_tolerance: float
-    limits: object              # verify.motion_check.Limits
-    rules: object               # toolpath.orientation.OrientationRules
-    max_iterations: int = 10
-    samples_per_segment: int = 32
-    end_condition: str = "bessel"
-    correct: bool = True        # False: keep the default posture (paper Fig. 8a)
-    smooth: bool = True         # spread stronger postures to neighbours (see _smooth)
-    confirm_tolerance: float = 0.0  # > 0: confirm a passing motion at its GOTO samples
+    rules: OrientationRules
+    max_iterations: int = OPERATION_DEFAULTS["max_iterations"]
+    samples_per_segment: int = OPERATION_DEFAULTS["samples_per_segment"]
+    correct: bool = True
+    smooth: bool = OPERATION_DEFAULTS["smooth_postures"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,33 +92,35 @@ class PassResult:
 
     Attributes
     ----------
-    direction, at : the pass ``S(at, w)`` (``v``) or ``S(w, at)`` (``u``).
-    w : (m,) ndarray
-        Running parameters of the final CC points (knots of the motion in order).
-    cc_uv, cc : (m, 2), (m, 3) ndarray
-    lead, tilt : (m,) ndarray, degrees
-    poses : (m, 8) ndarray
-    motion : RationalMotion
-    check : MotionCheck of the final motion
-    rounds : tuple of Round, the first being the initial motion
-    history : tuple of (RationalMotion, (k,) motion parameters of gouging/colliding pose
-        samples, (j,) pass parameters of fitness samples out of tolerance), per round: the
-        paper's Fig. 9
-    initial : Orientation at the first CC points with the default posture measured
-        (``initial.gouge`` is the paper's Fig. 8a)
+    direction : str
+        ``v``: the pass ``S(at, w)``; ``u``: ``S(w, at)``.
+    at : float
+        The fixed parameter.
+    cls : PassCLs
+        The final CLs, in order (the motion's knots are at them).
+    motion : RationalMotion or LinearPath
+        The verified path.
+    check : MotionCheck
+        The checks of the final path.
+    rounds : tuple of Round
+        One per verify-and-modify round, the first being the initial path.
+    history : tuple of (path, (k,) ndarray, (j,) ndarray)
+        Per round: the path, the path parameters of its gouging or colliding pose
+        samples, and the running parameters of its fitness samples out of tolerance
+        (the paper's Fig. 9).
+    initial_w : (m0,) ndarray
+        Running parameters of the first CC points (Eqs. 11-12).
+    initial_default_gouge, initial_default_collision : (m0,) ndarray
+        Exact depths there at the default posture, before any correction (the paper's
+        Fig. 8a).
     """
 
     direction: str
     at: float
-    w: np.ndarray
-    cc_uv: np.ndarray
-    cc: np.ndarray
-    lead: np.ndarray
-    tilt: np.ndarray
-    poses: np.ndarray
-    motion: object
-    check: object
-    rounds: tuple
+    cls: PassCLs
+    motion: RationalMotion | LinearPath
+    check: MotionCheck
+    rounds: tuple[Round, ...]
     history: tuple
     initial_w: np.ndarray
     initial_default_gouge: np.ndarray
@@ -137,7 +155,7 @@ def _check_regular(curve):
             f"cutting direction is undefined there")
 
 
-def _infeasible(curve, w, ori, idx, rules):
+def _infeasible(curve, w, ori: Orientation, idx, rules: OrientationRules):
     uv = curve.uv(w[idx])
     pt = curve.points(w[idx])
     what = "gouges" if ori.gouge[idx] > ori.collision[idx] else "collides"
@@ -148,16 +166,20 @@ def _infeasible(curve, w, ori, idx, rules):
         f"posture {what} by {max(ori.gouge[idx], ori.collision[idx]):.4g}")
 
 
-def plan_pass(curve, cutter, checker, scene, settings: PassSettings, progress=None):
+def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
+              interpolation: Interpolation | None = None,
+              progress: Callable[[str], None] | None = None) -> PassResult:
     """Plan, verify and modify one pass.
 
     Parameters
     ----------
     curve : PassCurve
-    cutter : FlatEndCutter
-    checker : InterferenceChecker
-    scene : CollisionScene
+    verifier : Verifier
+        The checks and their limits (best the pass's band, :meth:`Verifier.for_pass`).
     settings : PassSettings
+    interpolation : Interpolation, optional
+        How the path runs between CLs; default the paper's
+        :class:`~camkit.toolpath.interpolation.RationalInterpolation`.
     progress : callable, optional
         ``progress(message)`` for a line on each round.
 
@@ -170,34 +192,30 @@ def plan_pass(curve, cutter, checker, scene, settings: PassSettings, progress=No
     InfeasibleError
         A CC point has no admissible posture, or the loop does not converge.
     """
+    interpolation = interpolation or RationalInterpolation()
     rules = settings.rules
-    limits = settings.limits
+    radius = verifier.cutter.radius
     _check_regular(curve)
     w = cc_parameters(curve, settings.cc_tolerance)
-    accept = CL_GOUGE_FRACTION * limits.gouge
-    ori = orient(curve, w, cutter, checker, scene, accept, rules, correct=settings.correct)
+    accept = CL_GOUGE_FRACTION * verifier.limits.gouge
+    ori = orient(curve, w, verifier, accept, rules, correct=settings.correct)
     initial_w, g0, c0 = w.copy(), ori.default_gouge, ori.default_collision
     if settings.correct and not ori.feasible.all():
         raise _infeasible(curve, w, ori, int(np.flatnonzero(~ori.feasible)[0]), rules)
-    lead, tilt, poses = ori.lead, ori.tilt, ori.poses
+    cls = PassCLs.at(curve, w, ori.lead, ori.tilt, ori.poses)
     if settings.correct and settings.smooth:
-        lead, tilt, poses = _smooth(curve, w, lead, tilt, poses, cutter, checker, scene, accept)
+        cls = _smooth(curve, cls, verifier, accept)
     rounds, history = [], []
     for it in range(settings.max_iterations + 1):
-        poses = dqm.align_signs(poses)
-        motion = interpolate_poses(poses, pose_knots(poses, cutter.radius), settings.end_condition)
-        motion.check_weights()
-        check = verify_motion(motion, curve, w, checker, scene, cutter, limits,
-                              settings.samples_per_segment)
-        if check.ok and settings.confirm_tolerance > 0:
-            check = _confirm(motion, curve, check, checker, scene, cutter,
-                             settings.confirm_tolerance)
+        cls = cls.aligned()
+        path = interpolation.build(cls, radius)
+        check = interpolation.verify(path, curve, cls, verifier, settings.samples_per_segment)
         pf, ff = check.pose_fails, check.fit_fails
-        rounds.append(Round(len(w), check.max_gouge, check.max_deviation, check.collisions,
+        rounds.append(Round(len(cls), check.max_gouge, check.max_deviation, check.collisions,
                             int(pf.sum()), int(ff.sum()), check.hull_flags))
-        history.append((motion, check.x[pf], check.fit_w[ff]))
+        history.append((path, check.x[pf], check.fit_w[ff]))
         if progress:
-            progress(f"pass {curve.direction}={curve.at:g} round {it}: {len(w)} CLs, "
+            progress(f"pass {curve.direction}={curve.at:g} round {it}: {len(cls)} CLs, "
                      f"max gouge {check.max_gouge:.3g}, max deviation {check.max_deviation:.3g}, "
                      f"{int(pf.sum())} gouging/colliding poses, {int(ff.sum())} points out of "
                      f"tolerance")
@@ -208,38 +226,31 @@ def plan_pass(curve, cutter, checker, scene, settings: PassSettings, progress=No
                 f"pass {curve.direction}={curve.at:g}: the verify-and-modify loop did not "
                 f"converge in max_iterations={settings.max_iterations}: "
                 + _worst(curve, check))
-        new_w = _supplementary(curve, cutter, motion, check, w)
-        new_lead, new_tilt, new_poses = _supplementary_postures(
-            curve, w, lead, tilt, new_w, cutter, checker, scene, accept, rules)
-        order = np.argsort(np.concatenate([w, new_w]), kind="stable")
-        w = np.concatenate([w, new_w])[order]
-        lead = np.concatenate([lead, new_lead])[order]
-        tilt = np.concatenate([tilt, new_tilt])[order]
-        poses = np.concatenate([poses, new_poses])[order]
+        new_w = _supplementary(curve, interpolation, path, check, cls, radius)
+        cls = cls.insert(_supplementary_cls(curve, cls, new_w, verifier, accept, rules))
         if settings.smooth:
-            lead, tilt, poses = _smooth(curve, w, lead, tilt, poses, cutter, checker, scene, accept)
-    origin, _ = local_frames(curve, w)
-    return PassResult(curve.direction, float(curve.at), w, curve.uv(w), origin, lead, tilt,
-                      dqm.align_signs(poses), motion, check, tuple(rounds), tuple(history),
-                      initial_w, g0, c0)
+            cls = _smooth(curve, cls, verifier, accept)
+    return PassResult(curve.direction, float(curve.at), cls.aligned(), path, check,
+                      tuple(rounds), tuple(history), initial_w, g0, c0)
 
 
-def _supplementary_postures(curve, w, lead, tilt, new_w, cutter, checker, scene, accept, rules):
-    """Postures of supplementary CC points: the neighbours' posture interpolated along the
+def _supplementary_cls(curve, cls: PassCLs, new_w, verifier: Verifier, accept,
+                       rules: OrientationRules) -> PassCLs:
+    """CLs at supplementary CC points: the neighbours' posture interpolated along the
     pass when it passes the checks (no orientation jump for the motion to ring over),
     else the search of :func:`orient`. Raises :class:`InfeasibleError` if neither works."""
-    lead_i = np.interp(new_w, w, lead)
-    tilt_i = np.interp(new_w, w, tilt)
-    poses, g, c = check_postures(curve, new_w, lead_i, tilt_i, cutter, checker, scene)
+    lead_i = np.interp(new_w, cls.w, cls.lead)
+    tilt_i = np.interp(new_w, cls.w, cls.tilt)
+    poses, g, c = verifier.check_postures(curve, new_w, lead_i, tilt_i)
     ok = (g <= accept) & (c <= accept)
-    if ok.all():
-        return lead_i, tilt_i, poses
-    bad = np.flatnonzero(~ok)
-    found = orient(curve, new_w[bad], cutter, checker, scene, accept, rules)
-    if not found.feasible.all():
-        raise _infeasible(curve, new_w[bad], found, int(np.flatnonzero(~found.feasible)[0]), rules)
-    lead_i[bad], tilt_i[bad], poses[bad] = found.lead, found.tilt, found.poses
-    return lead_i, tilt_i, poses
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
+        found = orient(curve, new_w[bad], verifier, accept, rules)
+        if not found.feasible.all():
+            raise _infeasible(curve, new_w[bad], found,
+                              int(np.flatnonzero(~found.feasible)[0]), rules)
+        lead_i[bad], tilt_i[bad], poses[bad] = found.lead, found.tilt, found.poses
+    return PassCLs.at(curve, new_w, lead_i, tilt_i, poses)
 
 
 #: Sweeps of :func:`_smooth` at most.
@@ -248,60 +259,32 @@ SMOOTH_SWEEPS = 8
 SMOOTH_DEG = 0.5
 
 
-def _smooth(curve, w, lead, tilt, poses, cutter, checker, scene, accept):
+def _smooth(curve, cls: PassCLs, verifier: Verifier, accept) -> PassCLs:
     """Spread stronger postures to neighbouring CLs where the checks allow it.
 
-    The first feasible posture of each CC point (the paper's rule, the default) can jump
-    between neighbours; a C2 spline through such a jump rings. With
+    The first feasible posture of each CC point (the paper's rule) can jump between
+    neighbours; a C2 spline through such a jump rings. With
     ``operation.smooth_postures`` a CL whose neighbour is turned further from the default
     (larger ``lead + |tilt|``) takes that neighbour's posture when it passes the same
     checks: fewer CLs and calmer rotary axes, at the price of a lead larger than needed.
     """
-    lead, tilt, poses = lead.copy(), tilt.copy(), poses.copy()
-    idx = np.arange(len(w))
+    idx = np.arange(len(cls))
     for _ in range(SMOOTH_SWEEPS):
-        strength = lead + np.abs(tilt)
-        nb = np.full((2, len(w)), -np.inf)
+        strength = cls.lead + np.abs(cls.tilt)
+        nb = np.full((2, len(cls)), -np.inf)
         nb[0, 1:], nb[1, :-1] = strength[:-1], strength[1:]
         src = np.where(np.argmax(nb, axis=0) == 0, idx - 1, idx + 1)
         cand = np.flatnonzero(nb.max(axis=0) > strength + SMOOTH_DEG)
         if cand.size == 0:
             break
-        p, g, c = check_postures(curve, w[cand], lead[src[cand]], tilt[src[cand]], cutter,
-                                 checker, scene)
+        p, g, c = verifier.check_postures(curve, cls.w[cand], cls.lead[src[cand]],
+                                          cls.tilt[src[cand]])
         ok = (g <= accept) & (c <= accept)
         if not ok.any():
             break
         take = cand[ok]
-        lead[take], tilt[take], poses[take] = lead[src[take]], tilt[src[take]], p[ok]
-    return lead, tilt, poses
-
-
-def _confirm(motion, curve, check, checker, scene, cutter, tolerance):
-    """Re-check a passing motion at the parameters it will be written at (its GOTOs).
-
-    Those are dense where the motion turns fast, which is where a sharp dip between the
-    uniform samples would hide. The fitness points are also measured against the whole
-    bottom face at those poses (:func:`~camkit.verify.fitness.sampled_deviation`): where
-    the face (type I) passes lower than the rim (type II), the lower one is what is left.
-    Any failure joins the check, so the loop adds CLs.
-    """
-    from camkit.post.sampling import machine_samples
-    from camkit.verify.fitness import sampled_deviation
-    from camkit.verify.interference import PoseChecks
-    from camkit.verify.motion_check import MotionCheck, check_poses
-
-    x = machine_samples(motion, cutter.radius, tolerance)
-    x = np.sort(np.concatenate([x, 0.5 * (x[1:] + x[:-1])]))
-    x2, c2, flags = check_poses(motion.matrices, x, checker, scene, cutter, check.limits)
-    allx = np.concatenate([check.x, x2])
-    order = np.argsort(allx, kind="stable")
-    merged = PoseChecks.concatenate([check.checks, c2]).take(order)
-    pts, _, _, normals = curve.derivatives(check.fit_w, order=1)
-    face = sampled_deviation(motion.matrices, x, cutter.radius, pts, normals)
-    fit_h = np.where(np.isfinite(face) & ~(check.fit_h <= face), face, check.fit_h)
-    return MotionCheck(allx[order], merged, check.fit_w, fit_h, check.fit_x,
-                       check.hull_flags + flags, check.limits)
+        cls = cls.with_postures(take, cls.lead[src[take]], cls.tilt[src[take]], p[ok])
+    return cls
 
 
 def _worst(curve, check):
@@ -321,21 +304,21 @@ def _worst(curve, check):
             f"{uv[1]:.4g})")
 
 
-def _supplementary(curve, cutter, motion, check, w):
-    """Supplementary CC points (paper 4.3.1): one per failing CL interval.
+def _supplementary(curve, interpolation: Interpolation, path, check: MotionCheck,
+                   cls: PassCLs, radius: float):
+    """Running parameters of supplementary CC points (paper 4.3.1): one per failing CL
+    interval, ``(k,)``.
 
     A gouging or colliding pose sample contributes the point of the pass curve nearest
     its CC-curve point ``P(0, t)`` (Eq. 13); a fitness sample out of tolerance
     contributes its own design point. Per interval the worst one (relative to its limit)
     is kept, strictly inside the interval.
     """
-    c, lim = check.checks, check.limits
+    c, lim, w = check.checks, check.limits, cls.w
     cand_w, cand_bad = [], []
     pf = np.flatnonzero(check.pose_fails)
     if pf.size:
-        seg, t = motion.locate(check.x[pf])
-        cc = motion.transform(check.x[pf], np.array([cutter.radius, 0.0, 0.0]))
-        seed = w[seg] + t * (w[seg + 1] - w[seg])
+        cc, seed = interpolation.contacts(path, check.x[pf], cls, radius)
         cand_w.append(curve.closest_parameter(cc, seed))
         cand_bad.append(np.maximum(c.gouge[pf], c.collision[pf]) / lim.gouge)
     ff = np.flatnonzero(check.fit_fails)
@@ -346,7 +329,7 @@ def _supplementary(curve, cutter, motion, check, w):
     cw, cb = np.concatenate(cand_w), np.concatenate(cand_bad)
     interval = np.clip(np.searchsorted(w, cw, side="right") - 1, 0, len(w) - 2)
     out = []
-    for s in np.unique(interval):
+    for s in np.unique(interval):  # one per failing interval: a handful per round
         idx = np.flatnonzero(interval == s)
         wn = float(cw[idx[np.argmax(cb[idx])]])
         a, b = w[s], w[s + 1]

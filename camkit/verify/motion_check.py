@@ -18,14 +18,19 @@ The same checks run on a poly-line (APT) path through :func:`check_poses` and
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from camkit.motion.linear import interpolate_tip_axis, pose_matrices
 from camkit.verify.fitness import sampled_deviation, swept_deviation
 from camkit.verify.interference import PoseChecks
 
+if TYPE_CHECKING:  # the verifier calls these functions with itself
+    from camkit.verify.verifier import Verifier
+
 __all__ = ["Limits", "MotionCheck", "verify_motion", "verify_polyline", "check_poses",
-           "REFINE_DEPTH"]
+           "confirm", "sample_parameters", "REFINE_DEPTH", "FIT_SPACING"]
 
 #: Bisections of an interval that FCL flags but whose end samples pass.
 REFINE_DEPTH = 2
@@ -115,17 +120,18 @@ class MotionCheck:
         return int(np.count_nonzero(self.checks.collision > self.limits.gouge))
 
 
-def check_poses(pose_at, x, checker, scene, cutter, limits: Limits):
+def check_poses(verifier: Verifier, pose_at, x, limits: Limits):
     """Gouge and collision of the poses ``pose_at(x)``, refined where FCL flags.
 
     Parameters
     ----------
+    verifier : Verifier
+        Cutter, exact checker and FCL scene.
     pose_at : callable
         ``(k,) -> (k, 4, 4)`` cutter-to-workpiece matrices at parameters.
     x : (n,) ndarray
         Increasing sample parameters.
-    checker, scene, cutter, limits
-        As in :func:`verify_motion`.
+    limits : Limits
 
     Returns
     -------
@@ -134,6 +140,7 @@ def check_poses(pose_at, x, checker, scene, cutter, limits: Limits):
     checks : PoseChecks
     hull_flags : int
     """
+    checker, scene, cutter = verifier.checker, verifier.scene, verifier.cutter
     x = np.asarray(x, dtype=float)
     mats = pose_at(x)
     z0 = checker.side_z_min
@@ -186,20 +193,18 @@ def sample_parameters(knots, samples_per_segment):
     return np.append(x, knots[-1])
 
 
-def verify_motion(motion, curve, w_knots, checker, scene, cutter, limits: Limits,
+def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
                   samples_per_segment):
     """Check a rational motion of one pass along its whole length.
 
     Parameters
     ----------
+    verifier : Verifier
     motion : RationalMotion
     curve : PassCurve
         The pass the motion machines.
     w_knots : (L + 1,) ndarray
         Pass-curve parameters of the CC points at the motion's knots.
-    checker : InterferenceChecker
-    scene : CollisionScene
-    cutter : FlatEndCutter
     limits : Limits
     samples_per_segment : int
         Pose samples per motion segment and fitness samples per CL interval.
@@ -208,23 +213,25 @@ def verify_motion(motion, curve, w_knots, checker, scene, cutter, limits: Limits
     -------
     MotionCheck
     """
-    x, checks, flags = check_poses(motion.matrices, sample_parameters(motion.knots, samples_per_segment),
-                                   checker, scene, cutter, limits)
+    x, checks, flags = check_poses(verifier, motion.matrices,
+                                   sample_parameters(motion.knots, samples_per_segment), limits)
     w = sample_parameters(w_knots, samples_per_segment)
     pts, _, _, normals = curve.derivatives(w, order=1)
-    h, fx = swept_deviation(motion, cutter.radius, pts, normals, np.interp(w, w_knots, motion.knots))
+    h, fx = swept_deviation(motion, verifier.cutter.radius, pts, normals, np.interp(w, w_knots, motion.knots))
     return MotionCheck(x, checks, w, h, fx, flags, limits)
 
 
-def verify_polyline(tips, axes, curve, checker, scene, cutter, limits: Limits,
+def verify_polyline(verifier: Verifier, tips, axes, curve, limits: Limits,
                     samples_per_move, fitness_samples):
     """Check a machine's poly-line path (GOTOs, tip lerp and axis slerp between them).
 
     Parameters
     ----------
+    verifier : Verifier
     tips, axes : (m, 3) ndarray
         The GOTO points of one pass.
     curve : PassCurve
+    limits : Limits
     samples_per_move : int
         Pose samples per GOTO interval.
     fitness_samples : int
@@ -235,7 +242,7 @@ def verify_polyline(tips, axes, curve, checker, scene, cutter, limits: Limits,
     MotionCheck
         ``x`` is the poly-line parameter (GOTO index plus fraction).
     """
-    from camkit.post.sampling import interpolate_tip_axis, pose_matrices
+    radius = verifier.cutter.radius
 
     def pose_at(si):
         k = np.clip(np.floor(si).astype(int), 0, len(tips) - 2)
@@ -243,13 +250,51 @@ def verify_polyline(tips, axes, curve, checker, scene, cutter, limits: Limits,
         return pose_matrices(tt, aa)
 
     s = sample_parameters(np.arange(len(tips), dtype=float), samples_per_move)
-    x, checks, flags = check_poses(pose_at, s, checker, scene, cutter, limits)
+    x, checks, flags = check_poses(verifier, pose_at, s, limits)
     w = np.linspace(*curve.domain, fitness_samples + 1)
     pts, _, _, normals = curve.derivatives(w, order=1)
     # fitness samples no farther apart than a twentieth of the radius, so that every design point
     # lies under the disc of some sample before the bracket is refined
     steps = np.linalg.norm(np.diff(tips, axis=0), axis=1)
-    per_move = np.maximum(1, np.ceil(steps / (FIT_SPACING * cutter.radius)).astype(int))
+    per_move = np.maximum(1, np.ceil(steps / (FIT_SPACING * radius)).astype(int))
     dense = np.concatenate([k + np.arange(n) / n for k, n in enumerate(per_move)] + [[len(tips) - 1.0]])
-    h = sampled_deviation(pose_at, dense, cutter.radius, pts, normals)
+    h = sampled_deviation(pose_at, dense, radius, pts, normals)
     return MotionCheck(x, checks, w, h, np.full(len(w), np.nan), flags, limits)
+
+
+def confirm(verifier: Verifier, motion, curve, check: MotionCheck, x) -> MotionCheck:
+    """Re-check a passing motion at the parameters it will be written at.
+
+    ``x`` are its GOTO parameters; they and their midpoints are checked, being dense
+    where the motion turns fast, which is where a sharp dip between the uniform samples
+    would hide. The fitness points are also measured against the whole bottom face at
+    the GOTO poses (:func:`~camkit.verify.fitness.sampled_deviation`): where the face
+    (type I) passes lower than the rim (type II), the lower one is what is left. Any
+    failure joins the check, so the planner adds CLs.
+
+    Parameters
+    ----------
+    verifier : Verifier
+    motion : RationalMotion
+    curve : PassCurve
+    check : MotionCheck
+        The motion's passing check.
+    x : (n,) ndarray
+        Increasing GOTO parameters of the motion.
+
+    Returns
+    -------
+    MotionCheck
+        ``check`` with the new pose samples merged in and the fitness heights lowered
+        where the face passes lower.
+    """
+    x = np.sort(np.concatenate([x, 0.5 * (x[1:] + x[:-1])]))
+    x2, c2, flags = check_poses(verifier, motion.matrices, x, check.limits)
+    allx = np.concatenate([check.x, x2])
+    order = np.argsort(allx, kind="stable")
+    merged = PoseChecks.concatenate([check.checks, c2]).take(order)
+    pts, _, _, normals = curve.derivatives(check.fit_w, order=1)
+    face = sampled_deviation(motion.matrices, x, verifier.cutter.radius, pts, normals)
+    fit_h = np.where(np.isfinite(face) & ~(check.fit_h <= face), face, check.fit_h)
+    return MotionCheck(allx[order], merged, check.fit_w, fit_h, check.fit_x,
+                       check.hull_flags + flags, check.limits)

@@ -1,4 +1,7 @@
-"""Sampling the exact motion into GOTO points a machine can interpolate linearly.
+"""The machine's linear interpolation between poses, and the tool-axis frame.
+
+One place for the model every part of camkit uses for a poly-line (APT) path: the
+verification of GOTO paths, the removal simulation, the links between passes.
 
 A 5-axis controller moves between two GOTOs with the tip on the straight line and the
 axis on the great circle (FORMATS.md section 6). Between samples ``a`` and ``b`` of the
@@ -15,12 +18,19 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["machine_samples", "interpolate_tip_axis", "pose_matrices", "PROBES", "MAX_LEVEL"]
+__all__ = ["machine_samples", "interpolate_tip_axis", "pose_matrices", "axis_frames", "PROBES",
+           "MAX_LEVEL", "SLERP_SMALL_SIN"]
 
 #: Fractions of each piece at which the interpolation error is probed.
 PROBES = np.array([0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875])
 #: At most ``2^MAX_LEVEL`` pieces per motion segment.
 MAX_LEVEL = 12
+#: :func:`axis_frames` builds on the world ``x`` axis unless the tool axis's ``|x|``
+#: component reaches this, then on ``y``.
+AXIS_FRAME_SWITCH = 0.9
+#: Below this ``sin(angle)`` between two axes, slerp falls back to lerp (the axes are
+#: parallel to working precision; the weights ``sin(s a) / sin(a)`` tend to ``s``).
+SLERP_SMALL_SIN = 1e-12
 
 
 def _unit(v):
@@ -45,7 +55,7 @@ def interpolate_tip_axis(tip_a, axis_a, tip_b, axis_b, s):
     cos = np.clip(np.sum(a * b, axis=-1, keepdims=True), -1.0, 1.0)
     ang = np.arccos(cos)
     sin = np.sin(ang)
-    small = sin < 1e-12
+    small = sin < SLERP_SMALL_SIN
     wa = np.where(small, 1.0 - s, np.sin((1.0 - s) * ang) / np.where(small, 1.0, sin))
     wb = np.where(small, s, np.sin(s * ang) / np.where(small, 1.0, sin))
     return tip, _unit(wa * a + wb * b)
@@ -92,18 +102,41 @@ def machine_samples(motion, radius, tolerance):
     return np.append(np.concatenate(parts), knots[-1])
 
 
-def pose_matrices(tips, axes):
-    """Cutter-to-workpiece matrices ``(n, 4, 4)`` of poses given by tip and axis only.
+def axis_frames(axes):
+    """Two unit vectors completing each tool axis to a right-handed frame.
 
-    The cutter is symmetric about its axis, so the rotation about it is arbitrary; the
-    frame's ``x`` is the component of whichever world axis is least parallel to the
-    tool axis, made orthogonal to it.
+    The cutter is symmetric about its axis, so the rotation about it is arbitrary. The
+    frame's ``x`` is ``z x e_x`` normalised, or ``z x e_y`` where the axis is within
+    ``acos(AXIS_FRAME_SWITCH)`` of the world ``x`` axis, and ``y = z x x``: the choice
+    is continuous along a pass unless its axis crosses that cone (a near-vertical tool
+    never does).
+
+    Parameters
+    ----------
+    axes : (..., 3) array_like
+        Tool axes (any length).
+
+    Returns
+    -------
+    x, y : (..., 3) ndarray
+        Unit vectors, ``x . z = y . z = x . y = 0``.
     """
+    return _frame_of_unit(_unit(np.asarray(axes, dtype=float)))
+
+
+def _frame_of_unit(z):
+    ref = np.where(np.abs(z[..., :1]) < AXIS_FRAME_SWITCH, np.array([1.0, 0.0, 0.0]),
+                   np.array([0.0, 1.0, 0.0]))
+    x = _unit(np.cross(z, ref))
+    return x, np.cross(z, x)
+
+
+def pose_matrices(tips, axes):
+    """Cutter-to-workpiece matrices ``(n, 4, 4)`` of poses given by tip and axis only,
+    in the frame of :func:`axis_frames`."""
     tips = np.asarray(tips, dtype=float)
     z = _unit(np.asarray(axes, dtype=float))
-    ref = np.eye(3)[np.argmin(np.abs(z), axis=-1)]
-    x = _unit(ref - np.sum(ref * z, axis=-1, keepdims=True) * z)
-    y = np.cross(z, x)
+    x, y = _frame_of_unit(z)
     m = np.zeros(tips.shape[:-1] + (4, 4))
     m[..., :3, 0], m[..., :3, 1], m[..., :3, 2], m[..., :3, 3] = x, y, z, tips
     m[..., 3, 3] = 1.0

@@ -1,0 +1,170 @@
+"""The verification context: one object that knows how to check a cutter against a part.
+
+A :class:`Verifier` holds everything a check needs, in one place and one order: the
+surface and the tool side, the cutter, the exact narrow phase
+(:class:`~camkit.verify.interference.InterferenceChecker` on the NURBS), the FCL scene
+(:class:`~camkit.verify.scene.CollisionScene`, the conservative broad phase) and the
+limits the motion must meet. The planner (:mod:`camkit.toolpath`), the pipeline and the
+benchmarks use only its methods:
+
+- :meth:`Verifier.check_postures`: postures (lead, tilt) at CC points, exactly;
+- :meth:`Verifier.check_poses`: poses along any path, FCL between samples, exact at them;
+- :meth:`Verifier.verify_motion`: a rational motion of one pass, with its fitness;
+- :meth:`Verifier.verify_polyline`: a machine's GOTO path, with its fitness;
+- :meth:`Verifier.confirm`: a passing motion again at the parameters it is written at.
+
+It is built by :func:`build_verifier`. Whatever else the cutter must not touch (a
+holder, fixtures, other patches of a part) joins here: in the scene and the exact
+checker, so every caller gets it without changing.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from camkit.cutter import FlatEndCutter
+from camkit.geometry import dualquat as dqm
+from camkit.geometry.surface import Surface
+from camkit.motion.linear import machine_samples
+from camkit.motion.rational_motion import RationalMotion
+from camkit.toolpath.frames import PassCurve, cutter_poses, local_frames, tool_side_sign
+from camkit.verify import motion_check as mc
+from camkit.verify.distance import SurfaceDistance
+from camkit.verify.interference import InterferenceChecker, PoseChecks
+from camkit.verify.motion_check import Limits, MotionCheck
+from camkit.verify.scene import CollisionScene
+
+__all__ = ["Verifier", "build_verifier", "Limits", "PASS_REACH", "PASS_BAND_POINTS"]
+
+#: Reach of a pass's gouge mesh around its pass curve, in cutter radii: the bottom disc
+#: (radius 1) tilted by any admissible posture stays well inside it.
+PASS_REACH = 2.5
+#: Points of the pass curve that define that band.
+PASS_BAND_POINTS = 400
+
+
+@dataclass(frozen=True, eq=False)
+class Verifier:
+    """Cutter, part and limits, with the checks the planner needs.
+
+    Attributes
+    ----------
+    surface : Surface
+        The design surface.
+    side : float
+        ``+1`` / ``-1``: the tool is on the side of ``+-Su x Sv``.
+    cutter : FlatEndCutter
+    limits : Limits
+        What a verified motion must meet (the exact motion's share of the tolerances).
+    checker : InterferenceChecker
+        The exact narrow phase.
+    scene : CollisionScene
+        The FCL broad phase (the whole surface, or a pass's band of it).
+    """
+
+    surface: Surface
+    side: float
+    cutter: FlatEndCutter
+    limits: Limits
+    checker: InterferenceChecker
+    scene: CollisionScene
+
+    # ------------------------------------------------------------------ derived contexts
+    def near(self, points, reach) -> Verifier:
+        """The same verifier with the FCL gouge mesh cut to within ``reach`` of ``points``."""
+        return replace(self, scene=self.scene.near(points, reach))
+
+    def for_pass(self, curve: PassCurve) -> Verifier:
+        """The verifier of one pass: the gouge mesh cut to the band the pass can touch
+        (``PASS_REACH`` radii around ``PASS_BAND_POINTS`` points of the pass curve)."""
+        return self.near(curve.points(np.linspace(*curve.domain, PASS_BAND_POINTS)),
+                         PASS_REACH * self.cutter.radius)
+
+    @property
+    def fcl_swept_bottom(self) -> bool:
+        """Whether FCL tests the swept bottom between samples (False when the gouge limit
+        would need a finer mesh than the scene builds; the exact checks still run)."""
+        return self.scene.has_gouge_mesh
+
+    # -------------------------------------------------------------------------- checks
+    def check_matrices(self, matrices) -> PoseChecks:
+        """Exact gouge and collision at poses ``(n, 4, 4)``, the side measured where the
+        FCL clearance mesh touches the shank."""
+        c = self.cutter
+        side = self.scene.shank_hits(matrices, c.radius, self.checker.side_z_min, c.length)
+        return self.checker.check(matrices, side_mask=side)
+
+    def check_postures(self, curve: PassCurve, w, lead, tilt):
+        """Poses (Eq. 10) and exact gouge / collision depths of postures at CC points ``C(w)``.
+
+        Parameters
+        ----------
+        curve : PassCurve
+        w : (m,) array_like
+            Running parameters of the CC points.
+        lead, tilt : (m,) or scalar, degrees
+
+        Returns
+        -------
+        poses : (m, 8) ndarray
+            Unit dual quaternions.
+        gouge, collision : (m,) ndarray
+            Depths in model units (0 where clear).
+        """
+        origin, rot = local_frames(curve, np.atleast_1d(np.asarray(w, dtype=float)))
+        poses = cutter_poses(origin, rot, lead, tilt, self.cutter.radius)
+        res = self.check_matrices(dqm.dq_to_matrix(poses))
+        return poses, res.gouge, res.collision
+
+    def check_poses(self, pose_at, x, limits: Limits | None = None):
+        """Gouge and collision along a path, refined where FCL flags
+        (:func:`camkit.verify.motion_check.check_poses`); ``limits`` default: the
+        verifier's."""
+        return mc.check_poses(self, pose_at, x, limits or self.limits)
+
+    def verify_motion(self, motion: RationalMotion, curve: PassCurve, w_knots,
+                      samples_per_segment: int, limits: Limits | None = None) -> MotionCheck:
+        """Check a rational motion of one pass along its whole length
+        (:func:`camkit.verify.motion_check.verify_motion`)."""
+        return mc.verify_motion(self, motion, curve, w_knots, limits or self.limits,
+                                samples_per_segment)
+
+    def verify_polyline(self, tips, axes, curve: PassCurve, samples_per_move: int,
+                        fitness_samples: int, limits: Limits | None = None) -> MotionCheck:
+        """Check a machine's GOTO path (:func:`camkit.verify.motion_check.verify_polyline`)."""
+        return mc.verify_polyline(self, tips, axes, curve, limits or self.limits,
+                                  samples_per_move, fitness_samples)
+
+    def confirm(self, motion: RationalMotion, curve: PassCurve, check: MotionCheck,
+                tolerance: float) -> MotionCheck:
+        """Re-check a passing motion at the parameters it will be written at (its GOTOs,
+        :func:`~camkit.motion.linear.machine_samples` at ``tolerance``, and their
+        midpoints); see :func:`camkit.verify.motion_check.confirm`."""
+        x = machine_samples(motion, self.cutter.radius, tolerance)
+        return mc.confirm(self, motion, curve, check, x)
+
+
+def build_verifier(surface: Surface, cutter: FlatEndCutter, limits: Limits,
+                   tool_side: str = "auto") -> Verifier:
+    """The verifier of a surface, a cutter and limits: tessellate, build the FCL scene at
+    the density ``limits.gouge`` needs, and the exact checker with rim samples fine
+    enough for it.
+
+    Parameters
+    ----------
+    surface : Surface
+    cutter : FlatEndCutter
+    limits : Limits
+    tool_side : str
+        One of :data:`camkit.options.TOOL_SIDES`.
+
+    Returns
+    -------
+    Verifier
+    """
+    side = tool_side_sign(surface, tool_side)
+    scene = CollisionScene.build(surface, side, limits.gouge, cutter.radius)
+    checker = InterferenceChecker(SurfaceDistance(surface, side), cutter,
+                                  InterferenceChecker.rim_points_for(cutter.radius, limits.gouge))
+    return Verifier(surface, side, cutter, limits, checker, scene)
