@@ -133,6 +133,18 @@ def test_paper_fig8a_fixed_lead_gouges_and_the_correction_removes_it(run, design
     assert run[1]["passes"][0]["initial"]["default_posture_gouging_cl"] >= 3
 
 
+PINNED = ROOT / "tests" / "data" / "pinned" / "paper_example"
+
+
+def test_outputs_are_the_pinned_ones(run):
+    """motion.json, toolpath.apt and cl.csv byte for byte as pinned: a refactor changes
+    no result. A change that moves a figure on purpose updates the pinned copies (with
+    ``camkit run pipelines/paper_example.yaml --out tests/data/pinned/paper_example``,
+    then deleting summary.json there) and says why in its commit."""
+    for name in ("motion.json", "toolpath.apt", "cl.csv"):
+        assert (run[0] / name).read_bytes() == (PINNED / name).read_bytes(), name
+
+
 def test_library_api_runs_the_same_job(tmp_path, run):
     result = camkit.run(PIPELINE, out_dir=tmp_path)
     assert result.summary["passes"][0]["n_cl"] == run[1]["passes"][0]["n_cl"]

@@ -24,8 +24,7 @@ __all__ = [
     "qmul", "qconj", "quat_from_axis_angle", "quat_to_matrix", "quat_from_matrix",
     "dq_from_rotation_translation", "dq_from_matrix", "dq_to_matrix", "dq_mul",
     "dq_conj", "dq_normalize", "dq_rotation", "dq_translation", "dq_transform_points",
-    "dq_transform_vectors", "dq_transform_homogeneous", "h_matrix", "h_polar",
-    "align_signs", "dq_identity",
+    "h_matrix", "h_polar", "align_signs", "dq_identity",
 ]
 
 
@@ -263,11 +262,6 @@ def h_polar(a, b):
     return 0.5 * (h_matrix(a + b) - h_matrix(a) - h_matrix(b))
 
 
-def dq_transform_homogeneous(dq, p):
-    """Eq. (5) on homogeneous points: ``(..., 8) x (..., 4) -> (..., 4)`` (not divided)."""
-    return np.einsum("...ij,...j->...i", h_matrix(dq), np.asarray(p, dtype=float))
-
-
 def dq_transform_points(dq, x):
     """Cutter-frame points ``x`` to the fixed frame, ``R x + d`` (Eq. 5 divided by its weight).
 
@@ -284,11 +278,6 @@ def dq_transform_points(dq, x):
     dq = np.asarray(dq, dtype=float)
     x = np.asarray(x, dtype=float)
     return np.einsum("...ij,...j->...i", dq_rotation(dq), x) + dq_translation(dq)
-
-
-def dq_transform_vectors(dq, v):
-    """Directions ``v`` rotated by ``dq`` (no translation); ``(..., 3) -> (..., 3)``."""
-    return np.einsum("...ij,...j->...i", dq_rotation(dq), np.asarray(v, dtype=float))
 
 
 def align_signs(dq):

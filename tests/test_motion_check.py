@@ -1,0 +1,70 @@
+"""camkit.verify.motion_check through the Verifier, on a plane where every figure is
+known in closed form: a flat-end cutter square to the plane with its bottom at height
+``z`` gouges by ``-z`` and leaves ``z``."""
+import numpy as np
+import pytest
+
+from camkit.cutter import FlatEndCutter
+from camkit.io.surface_file import surface_from_dict
+from camkit.motion.interpolate import interpolate_poses, pose_knots
+from camkit.toolpath.frames import PassCurve, cutter_poses, local_frames
+from camkit.verify.verifier import Limits, build_verifier
+
+R, L = 0.3, 3.0
+LIMITS = Limits(deviation=0.01, gouge=0.001)
+
+
+@pytest.fixture(scope="module")
+def verifier():
+    cp = [[[x, y, 0.0] for y in (0.0, 2.0)] for x in (0.0, 2.0)]
+    s = surface_from_dict({"type": "bezier", "degree": [1, 1], "control_points": cp})
+    return build_verifier(s, FlatEndCutter(R, L), LIMITS, "+normal")
+
+
+LEAD = 5.0
+
+
+def straight_motion(verifier, z, lead_deg=LEAD):
+    """The pass ``x = 1`` along ``y`` (``S(0.5, w)``): the CLs of Eq. 10 at five CC
+    points lifted by ``z``, so the lowest rim point runs at height ``z``."""
+    curve = PassCurve(verifier.surface, "v", 0.5, verifier.side)
+    w = np.linspace(0.0, 1.0, 6)
+    origin, rot = local_frames(curve, w)
+    poses = cutter_poses(origin + [0.0, 0.0, z], rot, lead_deg, 0.0, R)
+    return interpolate_poses(poses, pose_knots(poses, R)), curve, w
+
+
+@pytest.mark.parametrize("z", [-0.0004, -0.003, 0.0, 0.002])
+def test_verify_motion_measures_the_height_of_the_bottom(verifier, z):
+    motion, curve, w = straight_motion(verifier, z)
+    check = verifier.for_pass(curve).verify_motion(motion, curve, w, 8)
+    assert check.max_gouge == pytest.approx(max(0.0, -z), abs=1e-12)
+    assert check.max_deviation == pytest.approx(max(0.0, z), abs=1e-12)
+    assert check.ok == (-z <= LIMITS.gouge and z <= LIMITS.deviation)
+    assert check.collisions == 0
+
+
+def test_a_cutter_lowered_by_its_lean_gouges_by_its_lowest_rim_point(verifier):
+    """Lowered so that the bottom centre is on the plane, the rim dips by r sin(lead)."""
+    motion, curve, w = straight_motion(verifier, -R * np.sin(np.deg2rad(LEAD)))
+    check = verifier.verify_motion(motion, curve, w, 8)
+    assert check.max_gouge == pytest.approx(R * np.sin(np.deg2rad(LEAD)), rel=1e-9)
+    assert check.pose_fails.all() and not check.ok
+
+
+def test_polyline_and_motion_agree_on_a_straight_path(verifier):
+    motion, curve, w = straight_motion(verifier, -0.0005)
+    tips, axes = motion.tip_axis(motion.knots)
+    poly = verifier.verify_polyline(tips, axes, curve, 4, 64)
+    exact = verifier.verify_motion(motion, curve, w, 8)
+    assert poly.max_gouge == pytest.approx(exact.max_gouge, abs=1e-12)
+    assert poly.ok and exact.ok
+
+
+def test_limits_override_and_refinement_bookkeeping(verifier):
+    motion, curve, w = straight_motion(verifier, -0.0005)
+    strict = Limits(deviation=0.01, gouge=0.0001)
+    check = verifier.verify_motion(motion, curve, w, 8, limits=strict)
+    assert not check.ok and check.limits == strict
+    # samples are sorted and include every uniform sample of every segment
+    assert np.all(np.diff(check.x) >= 0) and len(check.x) >= 8 * motion.n_segments + 1
