@@ -22,7 +22,8 @@ def best_of(fn, repeat=5):
     return min(times)
 
 
-def bicubic_nurbs(n=12, rng=np.random.default_rng(0)):
+def bicubic_nurbs(n=12, rng=None):
+    rng = np.random.default_rng(0) if rng is None else rng
     x, y = np.meshgrid(np.linspace(0, 10, n), np.linspace(0, 10, n), indexing="ij")
     cp = np.stack([x, y, rng.normal(size=(n, n))], axis=-1)
     knots = np.concatenate([[0] * 4, np.linspace(0, 1, n - 2)[1:-1], [1] * 4])

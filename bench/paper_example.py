@@ -10,7 +10,6 @@ postures (both paths alike). A negative count means the linear path did not conv
 import time
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 import camkit
@@ -63,7 +62,9 @@ def main():
           f"APT {p['apt']['n_goto']} GOTOs, max gouge {p['apt']['max_gouge']:.2e}")
     rules = OrientationRules.defaults()
     for smooth in (True, False):
-        print(f"postures: {'smoothed (operation.smooth_postures, the default)' if smooth else 'first feasible per CL (the paper)'}")
+        which = ("smoothed (operation.smooth_postures, the default)" if smooth
+                 else "first feasible per CL (the paper)")
+        print(f"postures: {which}")
         print("tolerance  gouge_tol  rational_CLs  linear_CLs  ratio  time_rational  time_linear")
         for tol in (0.01, 0.001, 0.0001):
             t = time.perf_counter()

@@ -66,7 +66,8 @@ def _child(n: int, coarsen: float | None, cache: Path):
     for t, a, ln in dense:
         k = max(2, int(round(n * ln / total_len)))
         idx = np.linspace(0, len(t) - 1, k).round().astype(int)
-        tips.append(t[idx]); axes.append(a[idx])
+        tips.append(t[idx])
+        axes.append(a[idx])
     s = camkit.load_surface(ROOT / "data" / "paper_example.json")
     side = tool_side_sign(s, "auto")
     stock = offset_stock(s, side, 0.05)

@@ -83,7 +83,7 @@ def main(argv=None):
         P, seed = workload(s, n, rng)
         row = []
         for name, surf in impls:
-            t = best_time(lambda: surf.project(P, uv_seed=seed), args.repeats)
+            t = best_time(lambda surf=surf, P=P, seed=seed: surf.project(P, uv_seed=seed), args.repeats)
             results[(name, n)] = surf.project(P, uv_seed=seed)
             row.append(f"{name}: {n / t:12,.0f} pts/s ({1e6 * t / n:6.2f} us/pt)")
         print(f"project  n={n:>7,}  " + "  |  ".join(row))
@@ -96,7 +96,7 @@ def main(argv=None):
     u, v = rng.random(n), rng.random(n)
     row, ders = [], []
     for name, surf in impls:
-        t = best_time(lambda: surf._scattered(u, v, 2), args.repeats)
+        t = best_time(lambda surf=surf, u=u, v=v: surf._scattered(u, v, 2), args.repeats)
         ders.append(surf._scattered(u, v, 2))
         row.append(f"{name}: {n / t:12,.0f} pts/s ({1e9 * t / n:6.1f} ns/pt)")
     print(f"scatter  n={n:>7,}  order 2  " + "  |  ".join(row))

@@ -25,6 +25,7 @@ that ``camkit --help`` stays instant; numpy and the pipeline load inside ``run``
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import tempfile
 import traceback
@@ -32,8 +33,7 @@ from pathlib import Path
 
 from camkit import __version__
 from camkit.errors import CamkitError
-from camkit.options import (BAND_GOUGES, BAND_RADIUS_DIVISOR, BAND_TOLERANCES,
-                            OPERATION_DEFAULTS)
+from camkit.options import BAND_GOUGES, BAND_RADIUS_DIVISOR, BAND_TOLERANCES, OPERATION_DEFAULTS
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_INTERNAL", "EXIT_INTERRUPTED",
            "ERROR_LOG_NAME"]
@@ -238,8 +238,6 @@ def main(argv=None) -> int:
 def _trap_sigterm():
     """Turn SIGTERM (a scheduler's or ``kill``'s stop) into the Ctrl-C path, so that the
     run cleans up its temporary output directory; returns the previous handler."""
-    import signal
-
     def stop(signum, frame):
         raise KeyboardInterrupt
 
@@ -250,7 +248,5 @@ def _trap_sigterm():
 
 
 def _restore_sigterm(previous):
-    import signal
-
     if previous is not None:
         signal.signal(signal.SIGTERM, previous)

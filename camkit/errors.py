@@ -43,7 +43,7 @@ class InputError(CamkitError, ValueError):
             where.append(str(source) + (f":{line}" if line else ""))
         if key:
             where.append(f"key '{key}'")
-        super().__init__((": ".join([", ".join(where), message]) if where else message))
+        super().__init__(": ".join([", ".join(where), message]) if where else message)
 
 
 class InfeasibleError(CamkitError):

@@ -32,6 +32,7 @@ from camkit.io.pipeline_config import PipelineConfig, load_pipeline, pipeline_fr
 from camkit.io.surface_file import load_surface
 from camkit.motion.linear import interpolate_tip_axis, machine_samples, pose_matrices
 from camkit.post.apt import write_apt
+from camkit.report.verify_apt import report_run
 from camkit.toolpath.frames import PassCurve
 from camkit.toolpath.interpolation import RationalInterpolation
 from camkit.toolpath.orientation import OrientationRules
@@ -478,8 +479,6 @@ def run(pipeline, out_dir=None, progress=False, write=True, executor=None):
     if write:
         report = None
         if config.output.report:
-            from camkit.report.verify_apt import report_run
-
             def report(tmp):
                 _say(progress, "simulating material removal and writing the report")
                 report_run(result, out_dir=tmp, progress=progress)

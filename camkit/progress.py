@@ -107,7 +107,7 @@ class Progress:
         elif self.elapsed >= QUIET_BELOW_S:
             self._write(self._text() + "\n")
 
-    def __enter__(self) -> "Progress":
+    def __enter__(self) -> Progress:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:

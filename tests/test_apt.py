@@ -3,8 +3,7 @@ import numpy as np
 import pytest
 
 from camkit.errors import InputError
-from camkit.post.apt import (AXIS_DECIMALS, COORD_DECIMALS, format_goto, read_apt,
-                             write_apt)
+from camkit.post.apt import AXIS_DECIMALS, COORD_DECIMALS, format_goto, read_apt, write_apt
 
 COORD_TOL = 0.5 * 10.0 ** -COORD_DECIMALS * (1 + 1e-9)
 AXIS_TOL = 0.5 * 10.0 ** -AXIS_DECIMALS * 4
@@ -28,7 +27,7 @@ def test_round_trip(tmp_path):
     assert prog.partno == "paper_example" and prog.units == "mm"
     assert prog.cutter_diameter == 0.6
     assert len(prog.passes) == 3
-    for (tips, axes), (rt, ra) in zip(passes, prog.pass_arrays()):
+    for (tips, axes), (rt, ra) in zip(passes, prog.pass_arrays(), strict=False):
         unit = axes / np.linalg.norm(axes, axis=1)[:, None]
         assert rt.shape == tips.shape
         assert np.max(np.abs(rt - tips)) <= COORD_TOL

@@ -5,8 +5,13 @@ from pathlib import Path
 import pytest
 
 from camkit.errors import InputError
-from camkit.io.atomic import (TMP_DIR_MARK, atomic_output_dir, atomic_write_bytes,
-                              atomic_write_text, safe_output_path)
+from camkit.io.atomic import (
+    TMP_DIR_MARK,
+    atomic_output_dir,
+    atomic_write_bytes,
+    atomic_write_text,
+    safe_output_path,
+)
 
 
 def leftovers(directory: Path):

@@ -1,6 +1,7 @@
 """Dual-quaternion algebra against independent routes (scipy rotations, 4x4 matrices)."""
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
@@ -115,7 +116,8 @@ def test_property_product_is_associative_and_homomorphic(a, b, c):
     scale = 1 + np.abs(ab_c).max()
     np.testing.assert_allclose(ab_c, a_bc, atol=1e-10 * scale ** 1)
     np.testing.assert_allclose(dq.dq_to_matrix(dq.dq_mul(a, b)),
-                               dq.dq_to_matrix(a) @ dq.dq_to_matrix(b), atol=1e-8 * (1 + np.abs(a).max() * np.abs(b).max()))
+                               dq.dq_to_matrix(a) @ dq.dq_to_matrix(b),
+                               atol=1e-8 * (1 + np.abs(a).max() * np.abs(b).max()))
 
 
 @settings(max_examples=200, deadline=None)
@@ -129,4 +131,5 @@ def test_property_transform_preserves_distances(a, x):
 @settings(max_examples=200, deadline=None)
 @given(dq8, st.floats(0.1, 10))
 def test_property_scaling_does_not_change_the_pose(a, c):
-    np.testing.assert_allclose(dq.dq_to_matrix(c * a), dq.dq_to_matrix(a), atol=1e-8 * (1 + np.abs(a).max() / np.linalg.norm(a[:4])) ** 2)
+    np.testing.assert_allclose(dq.dq_to_matrix(c * a), dq.dq_to_matrix(a),
+                               atol=1e-8 * (1 + np.abs(a).max() / np.linalg.norm(a[:4])) ** 2)

@@ -1,11 +1,10 @@
 """Eq. (10) cutter frames and pass curves against analytic facts."""
 import numpy as np
+from surfaces import concave_cylinder
 
 import camkit
 from camkit.geometry import dualquat as dq
 from camkit.toolpath.frames import PassCurve, cutter_poses, local_frames, tool_side_sign
-
-from surfaces import concave_cylinder
 
 
 def plane():

@@ -158,8 +158,12 @@ def test_near_singular_motion_is_refused():
     good = interpolate_poses(random_poses(5), np.arange(5.0))
     assert np.all(good.check_weights() > 0.3)
     # exact minimum: independent dense sampling agrees
+    def weight(x):  # |q(x)|^2, the common weight of every trajectory
+        q = good.dual_quaternions(np.asarray(x, float))[..., :4]
+        return np.sum(q * q, axis=-1)
+
     xs = np.linspace(0, 4, 40001)
-    w = good.weight(xs)
+    w = weight(xs)
     seg, _ = good.locate(xs)
-    dense = np.array([w[seg == k].min() / max(good.weight(k), good.weight(k + 1)) for k in range(4)])
+    dense = np.array([w[seg == k].min() / max(weight(k), weight(k + 1)) for k in range(4)])
     np.testing.assert_allclose(good.min_weight(), dense, atol=1e-6)

@@ -9,8 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from camkit.errors import InputError
-from camkit.io.motion_file import (FORMAT, CutterLocation, PassRecord, read_motion,
-                                   write_motion)
+from camkit.io.motion_file import FORMAT, CutterLocation, PassRecord, read_motion, write_motion
 from camkit.io.pipeline_config import CutterSpec
 from camkit.motion.rational_motion import RationalMotion
 
@@ -38,7 +37,7 @@ def assert_same(a: PassRecord, b: PassRecord):
     assert bits(a.motion.knots) == bits(b.motion.knots)
     assert bits(a.motion.control) == bits(b.motion.control)
     assert len(a.cl) == len(b.cl)
-    for x, y in zip(a.cl, b.cl):
+    for x, y in zip(a.cl, b.cl, strict=False):
         for name in ("tip", "axis", "cc", "cc_uv", "lead_deg", "tilt_deg"):
             assert bits(getattr(x, name)) == bits(getattr(y, name)), name
 
@@ -51,7 +50,7 @@ def test_round_trip_is_bitwise(tmp_path):
     write_motion(p, passes, CUTTER, "mm")
     f = read_motion(p)
     assert f.units == "mm" and f.cutter == CUTTER and len(f.passes) == 3
-    for a, b in zip(passes, f.passes):
+    for a, b in zip(passes, f.passes, strict=False):
         assert_same(a, b)
     text = p.read_text()
     write_motion(p, f.passes, f.cutter, f.units)

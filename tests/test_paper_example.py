@@ -9,11 +9,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import independent as ind
 import numpy as np
 import pytest
 
 import camkit
-import independent as ind
 from camkit.cutter import FlatEndCutter
 from camkit.geometry.dualquat import dq_to_matrix
 from camkit.toolpath.cc_points import cc_parameters
@@ -76,6 +76,7 @@ def test_outputs_follow_the_formats(run):
     assert apt[-1] == "FINI"
 
 
+@pytest.mark.slow
 def test_motion_json_is_gouge_free_and_within_tolerance(run, design):
     out, summary = run
     sp = summary["passes"][0]
@@ -94,6 +95,7 @@ def test_motion_json_is_gouge_free_and_within_tolerance(run, design):
     assert abs(left.max() - sp["max_deviation"]) <= 0.02 * TOL
 
 
+@pytest.mark.slow
 def test_toolpath_apt_is_gouge_free_and_within_tolerance(run, design):
     out, summary = run
     sp = summary["passes"][0]
@@ -145,6 +147,7 @@ def test_outputs_are_the_pinned_ones(run):
         assert (run[0] / name).read_bytes() == (PINNED / name).read_bytes(), name
 
 
+@pytest.mark.slow
 def test_library_api_runs_the_same_job(tmp_path, run):
     result = camkit.run(PIPELINE, out_dir=tmp_path)
     assert result.summary["passes"][0]["n_cl"] == run[1]["passes"][0]["n_cl"]

@@ -5,9 +5,15 @@ from pathlib import Path
 import pytest
 
 from camkit.errors import InputError
-from camkit.io.pipeline_config import (MAX_PIPELINE_BYTES, CutterSpec, OperationSpec,
-                                       OutputSpec, PipelineConfig, load_pipeline,
-                                       pipeline_from_dict)
+from camkit.io.pipeline_config import (
+    MAX_PIPELINE_BYTES,
+    CutterSpec,
+    OperationSpec,
+    OutputSpec,
+    PipelineConfig,
+    load_pipeline,
+    pipeline_from_dict,
+)
 
 DATA = Path(__file__).parent / "data"
 BAD = sorted((DATA / "bad").glob("pipeline_*.yaml"))
@@ -165,7 +171,7 @@ def test_dict_errors_have_no_line():
 def test_alias_bomb_and_recursive_alias(tmp_path):
     bomb = ["a: &a [x, x, x, x, x, x, x, x, x, x]"]
     bomb += [f"{c}: &{c} [*{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}]"
-             for p, c in zip("abcdefg", "bcdefgh")]
+             for p, c in zip("abcdefg", "bcdefgh", strict=False)]
     p = tmp_path / "bomb.yaml"
     p.write_text("\n".join(bomb) + "\n")
     with pytest.raises(InputError, match="bomb.yaml:1, key 'a': unknown key"):

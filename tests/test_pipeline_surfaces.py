@@ -1,12 +1,12 @@
 """The pipeline on analytic and awkward surfaces, each checked by the independent route."""
 import json
 
+import independent as ind
 import numpy as np
 import pytest
+import surfaces
 
 import camkit
-import independent as ind
-import surfaces
 from camkit.errors import InfeasibleError
 from camkit.toolpath.frames import tool_side_sign
 
@@ -45,6 +45,7 @@ def independent_check(result, surface_dict, gouge_tol=0.001, tol=0.01):
     return over.max(), left.max()
 
 
+@pytest.mark.slow
 def test_concave_cylinder_needs_sin_lead_at_least_r_over_R(tmp_path):
     Rc = 2.0
     res = camkit.run(pipeline(tmp_path, surfaces.concave_cylinder(R=Rc), 0.5))
@@ -59,6 +60,7 @@ def test_concave_cylinder_needs_sin_lead_at_least_r_over_R(tmp_path):
     independent_check(res, surfaces.concave_cylinder(R=Rc))
 
 
+@pytest.mark.slow
 def test_concave_cylinder_curvature_mode_starts_at_the_local_minimum(tmp_path):
     Rc = 2.0
     res = camkit.run(pipeline(tmp_path, surfaces.concave_cylinder(R=Rc), 0.5, orientation="curvature"))
@@ -68,6 +70,7 @@ def test_concave_cylinder_curvature_mode_starts_at_the_local_minimum(tmp_path):
     independent_check(res, surfaces.concave_cylinder(R=Rc))
 
 
+@pytest.mark.slow
 def test_saddle(tmp_path):
     res = camkit.run(pipeline(tmp_path, surfaces.saddle(), 0.5))
     # cross-feed curvature 2 * 0.25 = 0.5 (concave) wants sin(lead) >= r * 0.5 to second
@@ -78,6 +81,7 @@ def test_saddle(tmp_path):
     independent_check(res, surfaces.saddle())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("direction", ["v", "u"])
 def test_multi_span_non_uniform_bspline(tmp_path, direction):
     res = camkit.run(pipeline(tmp_path, surfaces.wavy_bspline(), 0.4, direction=direction))
@@ -85,6 +89,7 @@ def test_multi_span_non_uniform_bspline(tmp_path, direction):
     independent_check(res, surfaces.wavy_bspline())
 
 
+@pytest.mark.slow
 def test_steep_wall_shank_collides_and_is_corrected(tmp_path):
     wall = surfaces.floor_with_wall()
     res = camkit.run(pipeline(tmp_path, wall, 0.2, max_lead=20))
@@ -97,16 +102,20 @@ def test_steep_wall_shank_collides_and_is_corrected(tmp_path):
     independent_check(res, wall)
 
 
+@pytest.mark.slow
 def test_steep_wall_too_close_is_reported_not_gouged(tmp_path):
     cfg = pipeline(tmp_path, surfaces.floor_with_wall(), 0.25, max_lead=20)
-    with pytest.raises(InfeasibleError, match=r"no gouge-free, collision-free posture at CC \(u, v\)=\(0.25, .*collides"):
+    with pytest.raises(InfeasibleError,
+                       match=r"no gouge-free, collision-free posture at CC \(u, v\)=\(0.25, .*collides"):
         camkit.run(cfg)
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_smoothed_postures_are_uniform_and_safe(tmp_path):
     from pathlib import Path
-    cfg = {"name": "smooth", "surface": str(Path(__file__).resolve().parents[1] / "data" / "paper_example.json"),
+    surface = str(Path(__file__).resolve().parents[1] / "data" / "paper_example.json")
+    cfg = {"name": "smooth", "surface": surface,
            "cutter": {"radius": R, "length": L},
            "operation": {"direction": "v", "passes": [0.3], "smooth_postures": True},
            "output": {"dir": str(tmp_path / "out")}}
@@ -118,6 +127,7 @@ def test_smoothed_postures_are_uniform_and_safe(tmp_path):
     assert smooth.summary["passes"][0]["max_gouge"] <= 0.001
 
 
+@pytest.mark.slow
 def test_skip_mode_lists_what_it_skipped(tmp_path):
     cfg = pipeline(tmp_path, surfaces.floor_with_wall(), 0.25, max_lead=20, on_infeasible="skip")
     cfg["operation"]["passes"] = [0.1, 0.25]
@@ -127,6 +137,7 @@ def test_skip_mode_lists_what_it_skipped(tmp_path):
     assert "collides" in res.summary["skipped"][0]["reason"]
 
 
+@pytest.mark.slow
 def test_several_passes_and_their_links(tmp_path):
     """Two passes mirror-symmetric on the paper surface give mirror results; the approach,
     retract and the rapid between them are checked and written."""
@@ -142,6 +153,7 @@ def test_several_passes_and_their_links(tmp_path):
     assert text.count("RAPID") == 4 and text.count("FEDRAT") == 2
 
 
+@pytest.mark.slow
 def test_passes_as_parallel_tasks_give_the_same_result(tmp_path):
     from concurrent.futures import ProcessPoolExecutor
     cfg = pipeline(tmp_path, surfaces.saddle(), 0.3)
@@ -149,7 +161,7 @@ def test_passes_as_parallel_tasks_give_the_same_result(tmp_path):
     serial = camkit.run(cfg, write=False)
     with ProcessPoolExecutor(2) as ex:
         parallel = camkit.run(cfg, write=False, executor=ex)
-    for a, b in zip(serial.passes, parallel.passes):
+    for a, b in zip(serial.passes, parallel.passes, strict=False):
         assert np.array_equal(a.result.motion.control, b.result.motion.control)
         assert np.array_equal(a.tips, b.tips)
 

@@ -46,6 +46,7 @@ def _cube_tm(size=1.0):
     return trimesh.creation.box(extents=(size, size, size))
 
 
+@pytest.mark.slow
 def test_stl_stock_accepts_closed_mesh(tmp_path):
     from camkit.removal.stock import stl_stock
 
@@ -55,6 +56,7 @@ def test_stl_stock_accepts_closed_mesh(tmp_path):
     assert man.volume() == pytest.approx(8.0, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_stl_stock_merges_a_soup(tmp_path):
     import trimesh
 
@@ -70,6 +72,7 @@ def test_stl_stock_merges_a_soup(tmp_path):
     assert not man.is_empty() and man.volume() == pytest.approx(1.0, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_stl_stock_refuses_open_mesh(tmp_path):
     import trimesh
 
@@ -83,6 +86,7 @@ def test_stl_stock_refuses_open_mesh(tmp_path):
         stl_stock(path)
 
 
+@pytest.mark.slow
 def test_stl_stock_refuses_garbage_and_missing(tmp_path):
     from camkit.removal.stock import stl_stock
 
@@ -94,6 +98,7 @@ def test_stl_stock_refuses_garbage_and_missing(tmp_path):
         stl_stock(tmp_path / "missing.stl")
 
 
+@pytest.mark.slow
 def test_box_and_offset_stock_cover_the_surface(paper_run):
     from camkit.removal.stock import box_stock, offset_stock, surface_samples
     from camkit.toolpath.frames import tool_side_sign
@@ -113,6 +118,7 @@ def test_box_and_offset_stock_cover_the_surface(paper_run):
 
 
 # ------------------------------------------------------------------ simulation
+@pytest.mark.slow
 def test_clean_path_stays_in_band(clean_sim):
     """camkit's own APT path keeps gouge_tolerance; the simulation may add at most its
     resolution (circumscribed facets r(1/cos(pi/n) - 1), coarsening, hull sagitta)."""
@@ -127,6 +133,7 @@ def test_clean_path_stays_in_band(clean_sim):
     assert sim.removed_volume > 0
 
 
+@pytest.mark.slow
 def test_mesh_deviation_agrees_with_analytic(clean_sim):
     """Route 1: machined manifold mesh + rays. Route 2: the same rays against every
     posed cylinder of the machine's interpolation (lerp/slerp) sampled 40 times per
@@ -154,6 +161,7 @@ def test_mesh_deviation_agrees_with_analytic(clean_sim):
     assert diff.max() <= sim.coarsen_tol + 1e-5
 
 
+@pytest.mark.slow
 def test_coarsening_keeps_the_result(paper_run):
     """Resampling the exact motion 10x denser changes the hulls, not the deviation."""
     from camkit.removal.compare import deviation_map
@@ -174,6 +182,7 @@ def test_coarsening_keeps_the_result(paper_run):
     assert dm.stats["max_gouge"] <= 0.001 + sim.resolution
 
 
+@pytest.mark.slow
 def test_machine_rejects_bad_cutter(paper_run):
     from camkit.removal.simulate import machine
     from camkit.removal.stock import box_stock
@@ -187,6 +196,7 @@ def test_machine_rejects_bad_cutter(paper_run):
 TILE_AGREEMENT = 1e-7
 
 
+@pytest.mark.slow
 def test_tiles_give_the_same_machined_stock(paper_run, clean_sim):
     """2 x 2 tiles (overlapping, glued by one union) == one tile, seams included."""
     from camkit.removal._mesh import to_trimesh

@@ -27,6 +27,7 @@ def run_report(tmp_path_factory):
     return out, res
 
 
+@pytest.mark.slow
 def test_report_is_self_contained(run_report):
     out, res = run_report
     html = (out / "report.html").read_text()
@@ -49,6 +50,7 @@ def _chromium():
     return None
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(_chromium() is None, reason="chromium not installed")
 def test_screenshot_in_headless_chromium(run_report, tmp_path):
     out, _ = run_report
@@ -67,6 +69,7 @@ def test_screenshot_in_headless_chromium(run_report, tmp_path):
     assert colors is not None and len(colors) > 50            # not a blank page
 
 
+@pytest.mark.slow
 def test_camkit_run_writes_the_report_when_asked(tmp_path):
     import json
     from pathlib import Path

@@ -7,7 +7,8 @@ import time
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from camkit.errors import CamkitError
 from camkit.io.motion_file import read_motion
@@ -68,6 +69,7 @@ def _run(out, **kw):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
 
 
+@pytest.mark.slow
 def test_two_runs_are_byte_identical_and_rerun_is_idempotent(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     for out in (a, b, b):
@@ -81,6 +83,7 @@ def test_two_runs_are_byte_identical_and_rerun_is_idempotent(tmp_path):
     assert sorted(p.name for p in b.iterdir()) == ["cl.csv", "motion.json", "summary.json", "toolpath.apt"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
 def test_a_killed_run_leaves_the_previous_outputs_intact(tmp_path, sig):
     out = tmp_path / "out"

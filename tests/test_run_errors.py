@@ -29,7 +29,8 @@ def dump(d):
 
 
 CASES = [
-    ("unknown key", lambda d: d["operation"].update(leed=5), r"bad\.yaml:\d+, key 'operation\.leed'.*did you mean 'lead'"),
+    ("unknown key", lambda d: d["operation"].update(leed=5),
+     r"bad\.yaml:\d+, key 'operation\.leed'.*did you mean 'lead'"),
     ("wrong type", lambda d: d["cutter"].update(radius="big"), r"bad\.yaml:\d+, key 'cutter\.radius'"),
     ("radius zero", lambda d: d["cutter"].update(radius=0), r"key 'cutter\.radius'.*> 0"),
     ("missing surface file", lambda d: d.update(surface="nowhere.json"), r"key 'surface'.*nowhere\.json"),
@@ -45,7 +46,7 @@ def test_bad_pipeline_gives_one_line_and_no_output(tmp_path, name, edit, pattern
     edit(d)
     proc, out = run_cli(tmp_path, dump(d))
     assert proc.returncode == 2, proc.stderr
-    lines = [l for l in proc.stderr.splitlines() if l.startswith("camkit: error:")]
+    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("camkit: error:")]
     assert len(lines) == 1, proc.stderr
     import re
     assert re.search(pattern, lines[0]), lines[0]
@@ -55,7 +56,8 @@ def test_bad_pipeline_gives_one_line_and_no_output(tmp_path, name, edit, pattern
 
 def test_bad_surface_file_is_named(tmp_path):
     s = tmp_path / "surf.json"
-    s.write_text('{"type": "bezier", "degree": [1, 1], "control_points": [[[0,0,0],[0,1,0]],[[1,0,0],[1,1,"x"]]]}')
+    s.write_text('{"type": "bezier", "degree": [1, 1], '
+                 '"control_points": [[[0,0,0],[0,1,0]],[[1,0,0],[1,1,"x"]]]}')
     d = json.loads(json.dumps(GOOD))
     d["surface"] = str(s)
     proc, out = run_cli(tmp_path, dump(d))

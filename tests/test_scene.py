@@ -5,7 +5,7 @@ from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
 import camkit
-from camkit.verify.scene import CollisionScene, FCL_BRUTE_FORCE_VERTICES, _bvh
+from camkit.verify.scene import FCL_BRUTE_FORCE_VERTICES, CollisionScene, _bvh
 
 fcl = pytest.importorskip("fcl")
 

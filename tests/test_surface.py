@@ -467,11 +467,11 @@ def test_project_matches_dense_grid_and_minimize(paper, which):
     for k, X in enumerate(P):
         a, b = near[k]
 
-        def f(x):
+        def f(x, X=X):
             r = s.evaluate(x[0], x[1]) - X
             return 0.5 * r @ r
 
-        def jac(x):
+        def jac(x, X=X):
             d = s.derivatives(x[0], x[1])
             r = d.point - X
             return np.array([r @ d.su, r @ d.sv])

@@ -68,7 +68,7 @@ def _true_depth(tips, axes):
     P = s.evaluate(uu.ravel(), vv.ravel())
     N = side * s.normal(uu.ravel(), vv.ravel())
     best, where = 0.0, None
-    for t, a in zip(T, A):
+    for t, a in zip(T, A, strict=False):
         d = P - t
         h = d @ a
         rho = np.linalg.norm(d - h[:, None] * a, axis=1)
@@ -84,6 +84,7 @@ def _true_depth(tips, axes):
     return best, where
 
 
+@pytest.mark.slow
 def test_gouging_apt_found_at_the_right_place_and_depth(paper_apt, tmp_path):
     n_goto = sum(1 for x in paper_apt.read_text().splitlines() if x.startswith("GOTO/"))
     lo, hi = int(0.45 * n_goto), int(0.6 * n_goto)
@@ -114,6 +115,7 @@ def test_gouging_apt_found_at_the_right_place_and_depth(paper_apt, tmp_path):
     assert "data:image/png;base64," in html and "grid points gouged" in html
 
 
+@pytest.mark.slow
 def test_verify_clean_camkit_path(paper_apt, tmp_path):
     from camkit.report.verify_apt import verify_apt
 

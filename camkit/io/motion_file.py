@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from camkit.errors import InputError, MotionError
-from camkit.io.files import read_user_text
 from camkit.io.atomic import atomic_write_text
+from camkit.io.files import read_user_text
 from camkit.io.pipeline_config import CutterSpec
-from camkit.options import CUTTER_TYPES, DIRECTIONS, UNITS
 from camkit.motion.rational_motion import RationalMotion
+from camkit.options import CUTTER_TYPES, DIRECTIONS, UNITS
 
 __all__ = ["FORMAT", "CutterLocation", "PassRecord", "MotionFile", "write_motion",
            "read_motion", "motion_to_dict", "MAX_MOTION_BYTES"]

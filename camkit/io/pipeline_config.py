@@ -47,9 +47,21 @@ import yaml
 
 from camkit.errors import InputError
 from camkit.io.files import read_user_text
-from camkit.options import (CUTTER_TYPES, DEFAULT_OUTPUT_ROOT, DEFAULT_UNITS, DIRECTIONS,
-                            END_CONDITIONS, ON_INFEASIBLE, OPERATION_DEFAULTS, ORIENTATIONS,
-                            OUTPUT_DEFAULTS, STRATEGIES, TOOL_SIDES, UNIT_ALIASES, UNITS)
+from camkit.options import (
+    CUTTER_TYPES,
+    DEFAULT_OUTPUT_ROOT,
+    DEFAULT_UNITS,
+    DIRECTIONS,
+    END_CONDITIONS,
+    ON_INFEASIBLE,
+    OPERATION_DEFAULTS,
+    ORIENTATIONS,
+    OUTPUT_DEFAULTS,
+    STRATEGIES,
+    TOOL_SIDES,
+    UNIT_ALIASES,
+    UNITS,
+)
 
 __all__ = ["CutterSpec", "OperationSpec", "OutputSpec", "PipelineConfig",
            "load_pipeline", "pipeline_from_dict", "MAX_PIPELINE_BYTES",

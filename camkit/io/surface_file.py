@@ -29,11 +29,12 @@ import math
 from pathlib import Path
 
 import numpy as np
+import yaml
 
-from camkit.options import SURFACE_TYPES, SURFACE_UNITS, UNIT_ALIASES
 from camkit.errors import InputError
-from camkit.io.files import read_user_text
 from camkit.geometry.surface import Surface
+from camkit.io.files import read_user_text
+from camkit.options import SURFACE_TYPES, SURFACE_UNITS, UNIT_ALIASES
 
 __all__ = ["load_surface", "load_model", "surface_from_dict", "MAX_FILE_BYTES",
            "SURFACE_KEYS", "MODEL_KEYS", "SURFACE_TYPES", "UNITS"]
@@ -80,7 +81,6 @@ def _read(path: Path):
                              f"{e.colno}", source=src, line=e.lineno) from None
         except RecursionError:
             raise InputError("not valid JSON: nested too deeply", source=src) from None
-    import yaml
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as e:

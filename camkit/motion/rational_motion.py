@@ -147,11 +147,6 @@ class RationalMotion:
                          q4 * q4 - q1 * q1 - q2 * q2 + q3 * q3], axis=-1) / n[..., None]
         return tip, axis
 
-    def weight(self, x):
-        """``w(x) = |q(x)|^2``, the common weight of every trajectory; ``(...) -> (...)``."""
-        q = self.dual_quaternions(x)[..., :4]
-        return np.sum(q * q, axis=-1)
-
     # ------------------------------------------------------------------ exact forms
     def h_controls(self):
         """The matrices ``[H_k]`` of Eq. (7) for every segment.

@@ -36,8 +36,8 @@ from pathlib import Path
 import numpy as np
 
 from camkit.errors import InputError
-from camkit.io.files import read_user_text
 from camkit.io.atomic import atomic_write_text
+from camkit.io.files import read_user_text
 
 __all__ = ["write_apt", "read_apt", "format_goto", "AptMove", "AptProgram",
            "COORD_DECIMALS", "AXIS_DECIMALS", "APT_UNITS"]
@@ -146,7 +146,7 @@ def write_apt(path, name: str, units: str, cutter_diameter: float, passes,
     for i, (tips, axes) in enumerate(passes):
         tips, axes = _check_pass(i, tips, axes)
         lines += ["RAPID", format_goto(tips[0] + rapid_clearance * axes[0], axes[0]), feed]
-        lines += [format_goto(t, a) for t, a in zip(tips, axes)]
+        lines += [format_goto(t, a) for t, a in zip(tips, axes, strict=True)]
         lines += ["RAPID", format_goto(tips[-1] + rapid_clearance * axes[-1], axes[-1])]
     lines.append("FINI")
     return atomic_write_text(path, "\n".join(lines) + "\n")

@@ -1,7 +1,7 @@
 """Material-removal simulation with manifold3d (stock, swept cutter, comparison).
 
-Modules load their heavy dependencies (numpy, manifold3d, trimesh) lazily; import the
-submodules directly::
+manifold3d and trimesh load only when a stock is built or cut (the planner imports this
+package through the report without them); import the submodules directly::
 
     from camkit.removal.stock import box_stock, offset_stock, stl_stock
     from camkit.removal.simulate import machine

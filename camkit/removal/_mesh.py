@@ -1,4 +1,7 @@
-"""Conversions between manifold3d, trimesh and plain arrays, with status checks."""
+"""Conversions between manifold3d, trimesh and plain arrays, with status checks.
+
+manifold3d and trimesh are imported inside the functions (see :mod:`camkit.removal`).
+"""
 from __future__ import annotations
 
 import numpy as np

@@ -17,8 +17,19 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
 
-__all__ = ["DeviationMap", "deviation_map", "analytic_deviation", "grid_regions"]
+from camkit.options import OPERATION_DEFAULTS
+from camkit.progress import Progress
+
+__all__ = ["DeviationMap", "deviation_map", "analytic_deviation", "grid_regions",
+           "DEFAULT_GRID"]
+
+#: Grid points per parameter direction of the deviation map (also the default of
+#: ``camkit verify`` and of the run report): a ray every 1/200 of each parameter range,
+#: about 40,000 rays in all.
+DEFAULT_GRID = 201
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,7 +78,7 @@ class DeviationMap:
     worst: dict | None = None
 
 
-def _ray_first_exit(mesh, origins, dirs, max_t):
+def _ray_first_exit(mesh, origins, dirs):
     """Per ray: (t of the first hit, +1 if it is an exit / -1 an entry / 0 none)."""
     n = len(origins)
     t_first = np.full(n, np.inf)
@@ -95,8 +106,6 @@ def _ray_first_exit(mesh, origins, dirs, max_t):
 
 def grid_regions(mask2d, values2d, uv2d, points2d, sign):
     """Connected regions of ``mask2d`` (8-connectivity), worst first."""
-    from scipy import ndimage
-
     labels, count = ndimage.label(mask2d, structure=np.ones((3, 3), int))
     out = []
     for lab in range(1, count + 1):
@@ -118,8 +127,10 @@ def grid_regions(mask2d, values2d, uv2d, points2d, sign):
 UNTOUCHED_TOL = 1e-3
 
 
-def deviation_map(machined_mesh, surface, side, n=201, *, band, gouge_tolerance=0.001,
-                  tolerance=0.01, bins=60, stock_mesh=None, progress=False):
+def deviation_map(machined_mesh, surface, side, n=DEFAULT_GRID, *, band,
+                  gouge_tolerance=OPERATION_DEFAULTS["gouge_tolerance"],
+                  tolerance=OPERATION_DEFAULTS["tolerance"], bins=60, stock_mesh=None,
+                  progress=False):
     """Signed deviation of ``machined_mesh`` from ``surface`` on an ``n`` x ``n`` grid.
 
     Parameters
@@ -135,18 +146,20 @@ def deviation_map(machined_mesh, surface, side, n=201, *, band, gouge_tolerance=
         command line and the report use).
     gouge_tolerance, tolerance : float
         Limits for the counts and regions.
+    bins : int
+        Bins of the histogram over ``[-band, band]``.
     stock_mesh : trimesh.Trimesh, optional
         The unmachined stock: grid points whose ray starts outside it are *not covered*
         (the stock does not reach there) and are left out of everything (``in_band``
         False, deviation NaN).
+    progress : bool
+        Progress on stderr.
 
     Returns
     -------
     DeviationMap
     """
     import trimesh
-
-    from camkit.progress import Progress
 
     if not isinstance(machined_mesh, trimesh.Trimesh):
         machined_mesh = trimesh.Trimesh(vertices=np.asarray(machined_mesh.vertices, float),
@@ -163,13 +176,13 @@ def deviation_map(machined_mesh, surface, side, n=201, *, band, gouge_tolerance=
         nrm = side * surface.normal(uv[:, 0], uv[:, 1])
         bar.update()
         origins = pts - band * nrm
-        t, kind = _ray_first_exit(machined_mesh, origins, nrm, 2 * band)
+        t, kind = _ray_first_exit(machined_mesh, origins, nrm)
         bar.update()
         dev = t - band
         covered = np.ones(len(dev), bool)
         touched = covered
         if stock_mesh is not None:
-            ts, skind = _ray_first_exit(stock_mesh, origins, nrm, 2 * band)
+            ts, skind = _ray_first_exit(stock_mesh, origins, nrm)
             covered = skind > 0
             # points the cutter never reached keep the stock's allowance: they are
             # unmachined, not excess of the path
@@ -272,8 +285,6 @@ def analytic_deviation(points, normals, tips, axes, radius, length, band,
     on_bottom : (k,) bool
         The lowest entry is on the flat bottom (not the cylindrical side).
     """
-    from scipy.spatial import cKDTree
-
     points = np.asarray(points, float)
     normals = np.asarray(normals, float)
     tips = np.asarray(tips, float)

@@ -24,7 +24,7 @@ poses' machine interpolation):
 
 - circle facets: the polygon is **circumscribed** about the circle (vertex radius
   ``r / cos(pi/n)``), so it contains the true disc and over-cuts by at most
-  ``r (1/cos(pi/n) - 1)`` radially (0.36 um per mm of radius at n = 64; 0.00036 for
+  ``r (1/cos(pi/n) - 1)`` radially (1.2 um per mm of radius at n = 64; 0.00036 for
   ``r = 0.3``); the hull of two posed discs contains both discs;
 - coarsening: the dropped poses lie within ``coarsen_tol`` of the hull's interpolation,
   so removal may be short by at most ``coarsen_tol``;
@@ -38,19 +38,65 @@ poses' machine interpolation):
 from __future__ import annotations
 
 import math
+import multiprocessing as mp
 import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from camkit.motion.linear import axis_frames, interpolate_tip_axis
+from camkit.progress import Progress
+from camkit.removal._mesh import check_manifold, manifold_arrays, to_manifold, to_trimesh
+
+if TYPE_CHECKING:  # loaded only when a stock is cut (see camkit.removal)
+    import manifold3d
 
 __all__ = ["SimulationResult", "machine", "cutter_slab_points", "coarsen_poses",
            "DEFAULT_SEGMENTS"]
 
 #: Facets per circle of the cutter polygon.
 DEFAULT_SEGMENTS = 64
+#: Default ``coarsen_tol`` of :func:`machine`, as a fraction of the cutter radius: 0.3 um
+#: per mm of radius, a quarter of the facet error at ``DEFAULT_SEGMENTS``, so merging
+#: poses costs little resolution.
+COARSEN_TOL_FRACTION = 3e-4
+#: Longest run of poses one hull may stand for: bounds the cost of a span's error
+#: evaluation (linear in its length) and of the bisection.
+MAX_COARSEN_SPAN = 4096
+#: A span whose tips move less than this (model units) is a rotation in place: its
+#: poses are parametrised by index instead of by arc length.
+ZERO_ARC_LENGTH = 1e-15
+#: Default comparison band of :func:`machine`, as a divisor of the cutter radius
+#: (``radius / 10``): the automatic reach covers this much around the design surface.
+DEFAULT_BAND_DIVISOR = 10.0
+#: Samples per parameter direction of the design surface for the automatic reach. Their
+#: spacing is added to the band as a margin, so a coarser grid only makes the slab
+#: taller; 81 x 81 keeps the pose-by-sample distance test cheap.
+REACH_GRID = 81
+#: (pose, surface sample) pairs per block of that test: the ``(k, p, 3)`` float64
+#: temporaries stay near 100 MB.
+REACH_CHUNK_PAIRS = 4e6
+#: Rays from the bottom rim (besides the centre) that find the stock above a pose.
+STOCK_REACH_RAYS = 8
+#: The slab is at least this many bands (plus ``MIN_REACH``, so that it stays positive
+#: for a zero band) high, at most ``length``: a pose whose footprint meets neither a
+#: surface sample nor the stock still cuts through the band.
+MIN_REACH_BANDS = 10
+MIN_REACH = 1e-6
+#: Default ``tiles``: one tile below this many hulls, else 2 x 2. Tiling makes the
+#: unions smaller (module doc) but adds a glue union, which small jobs do not win back.
+TILING_MIN_HULLS = 300
+#: Margin of the tiles around the stock's bounding box and overlap of neighbouring tiles,
+#: as a fraction of the box's largest side: tiles that only touched would be glued as
+#: two shells sharing a face, not merged.
+TILE_OVERLAP_FRACTION = 1e-3
+#: Interior tile cuts are shifted by this fraction of a tile off the even positions:
+#: a symmetric part would put a cut exactly on grid points of the comparison, where the
+#: rays graze the seam. An arbitrary, "unround" value.
+TILE_CUT_SHIFT = 0.0123456789
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,7 +127,7 @@ class SimulationResult:
     removed_volume : float
     """
 
-    machined: object
+    machined: manifold3d.Manifold
     vertices: np.ndarray
     faces: np.ndarray
     n_poses: int
@@ -141,16 +187,17 @@ def _span_error(tips, axes, i, j, lever):
     seg = np.linalg.norm(np.diff(tips[i:j + 1], axis=0), axis=1)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     total = cum[-1]
-    s = (cum[1:-1] / total) if total > 1e-15 else (k - i) / (j - i)
+    s = (cum[1:-1] / total) if total > ZERO_ARC_LENGTH else (k - i) / (j - i)
     tl = (1 - s)[:, None] * ti + s[:, None] * tj
     al = _slerp(np.broadcast_to(axes[i], (len(k), 3)), np.broadcast_to(axes[j], (len(k), 3)), s)
     err = np.linalg.norm(tips[k] - tl, axis=1) + lever * np.linalg.norm(axes[k] - al, axis=1)
     return float(err.max())
 
 
-def coarsen_poses(tips, axes, tol, lever, max_span=4096):
-    """Indices of the poses to keep: greedy, as long a span as stays within ``tol``
-    (doubling then bisection on the span length)."""
+def coarsen_poses(tips, axes, tol, lever, max_span=MAX_COARSEN_SPAN):
+    """Indices of the poses to keep: greedy, as long a span (at most ``max_span``
+    poses) as stays within ``tol`` of the machine interpolation, the rotation weighted
+    by ``lever`` (doubling then bisection on the span length)."""
     n = len(tips)
     if n <= 2 or tol <= 0:
         return np.arange(n)
@@ -177,7 +224,8 @@ def coarsen_poses(tips, axes, tol, lever, max_span=4096):
 def _as_passes(tips, axes):
     if isinstance(tips, np.ndarray) and tips.ndim == 2:
         return [(np.asarray(tips, float), _unit(np.asarray(axes, float)))]
-    return [(np.asarray(t, float), _unit(np.asarray(a, float))) for t, a in zip(tips, axes)]
+    return [(np.asarray(t, float), _unit(np.asarray(a, float)))
+            for t, a in zip(tips, axes, strict=True)]
 
 
 def _surface_reach(tips, axes, radius, length, points, band):
@@ -186,7 +234,7 @@ def _surface_reach(tips, axes, radius, length, points, band):
     length (0 if none)."""
     n = len(tips)
     out = np.zeros(n)
-    chunk = max(1, int(4e6 // max(len(points), 1)))
+    chunk = max(1, int(REACH_CHUNK_PAIRS // max(len(points), 1)))
     for i in range(0, n, chunk):
         t, a = tips[i:i + chunk], axes[i:i + chunk]
         d = points[None, :, :] - t[:, None, :]
@@ -197,7 +245,7 @@ def _surface_reach(tips, axes, radius, length, points, band):
     return out
 
 
-def _stock_reach(tips, axes, radius, length, stock_mesh, rim=8):
+def _stock_reach(tips, axes, radius, length, stock_mesh, rim=STOCK_REACH_RAYS):
     """Per pose: the highest exit of the stock along rays up the axis from the centre
     and ``rim`` points of the bottom circle (``length`` if a ray is still inside)."""
     n = len(tips)
@@ -223,7 +271,7 @@ def _pose_reach(passes, radius, length, surface, band, stock_mesh):
     pts, spacing = None, 0.0
     if surface is not None:
         (u0, u1), (v0, v1) = surface.domain
-        g = 81
+        g = REACH_GRID
         uu, vv = np.meshgrid(np.linspace(u0, u1, g), np.linspace(v0, v1, g), indexing="ij")
         grid = surface.evaluate(uu.ravel(), vv.ravel()).reshape(g, g, 3)
         pts = grid.reshape(-1, 3)
@@ -239,15 +287,13 @@ def _pose_reach(passes, radius, length, surface, band, stock_mesh):
         r = r + band + spacing
         if len(r) > 1:
             r = np.maximum(r, np.maximum(np.r_[r[1:], r[-1]], np.r_[r[0], r[:-1]]))
-        out.append(np.clip(r, min(length, 10 * band + 1e-6), length))
+        out.append(np.clip(r, min(length, MIN_REACH_BANDS * band + MIN_REACH), length))
     return out
 
 
 def _tile_job(args):
     """Worker: union the hulls of one tile and subtract them from the tile's stock."""
     import manifold3d as m3d
-
-    from camkit.removal._mesh import check_manifold, manifold_arrays, to_manifold
 
     stock_v, stock_f, box, hull_pts = args
     stock = to_manifold(stock_v, stock_f, "stock", merge=False)
@@ -283,7 +329,7 @@ def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
     surface : camkit Surface, optional
         The design surface: with it the automatic ``reach`` covers its ``band``.
     band : float, optional
-        Half-width of the comparison band (default ``radius / 10``).
+        Half-width of the comparison band (default ``radius / DEFAULT_BAND_DIVISOR``).
     segments : int, optional
         Facets per circle (circumscribed polygon).
     reach : float or (n,) array, optional
@@ -291,24 +337,24 @@ def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
         design surface's band (if ``surface`` is given) and the stock over the cutter's
         footprint (rays up the axis), plus a margin; at most ``length``.
     coarsen_tol : float, optional
-        Pose-merging tolerance on the bottom rim (default ``radius * 3e-4``; 0
-        disables).
+        Pose-merging tolerance on the bottom rim (default
+        ``radius * COARSEN_TOL_FRACTION``; 0 disables).
     tiles : int, optional
-        Tiles per side of the plan-view grid (default: 1 below 300 hulls, else 2).
+        Tiles per side of the plan-view grid (default: 1 below ``TILING_MIN_HULLS``
+        hulls, else 2).
     processes : int, optional
         Worker processes for the tiles (default 1: in this process; manifold3d's
         booleans already use both cores, and 2 processes measured no faster).
     progress : bool, optional
         Progress on stderr.
+    label : str, optional
+        Prefix of the progress lines.
 
     Returns
     -------
     SimulationResult
     """
     import manifold3d as m3d
-
-    from camkit.progress import Progress
-    from camkit.removal._mesh import check_manifold, manifold_arrays, to_manifold, to_trimesh
 
     t0 = time.perf_counter()
     radius, length = float(radius), float(length)
@@ -322,11 +368,11 @@ def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
     bb = np.asarray(stock.bounding_box(), float)
     lo, hi = bb[:3], bb[3:]
     if band is None:
-        band = radius / 10.0
+        band = radius / DEFAULT_BAND_DIVISOR
     band = float(band)
     lever = radius
     if coarsen_tol is None:
-        coarsen_tol = radius * 3e-4
+        coarsen_tol = radius * COARSEN_TOL_FRACTION
     coarsen_tol = float(coarsen_tol)
 
     # 1. coarsen
@@ -348,7 +394,7 @@ def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
 
     # 2. hull point sets (one per consecutive pair; a single pose is its own slab)
     pts_list, sagitta = [], 0.0
-    for (t, a), rch in zip(kept, reaches):
+    for (t, a), rch in zip(kept, reaches, strict=True):
         pts = cutter_slab_points(t, a, radius, rch, segments)
         if len(t) == 1:
             pts_list.append(pts[0])
@@ -368,17 +414,15 @@ def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
 
     # 3. tiles over the plan view (x, y of the stock box)
     if tiles is None:
-        tiles = 1 if n_hulls < 300 else 2
+        tiles = 1 if n_hulls < TILING_MIN_HULLS else 2
     tiles = max(1, int(tiles))
     sv, sf = manifold_arrays(stock)
     jobs = []
     if tiles == 1:
         jobs.append((sv, sf, None, list(pts_all)))
     else:
-        pad = 1e-3 * float(np.max(hi - lo))
-        # interior cuts shifted off round positions (a symmetric part would put a cut
-        # exactly on grid points of the comparison, where rays graze the seam)
-        shift = np.r_[0.0, np.full(tiles - 1, 0.0123456789), 0.0]
+        pad = TILE_OVERLAP_FRACTION * float(np.max(hi - lo))
+        shift = np.r_[0.0, np.full(tiles - 1, TILE_CUT_SHIFT), 0.0]  # interior cuts only
         xs = np.linspace(lo[0] - pad, hi[0] + pad, tiles + 1) + shift * (hi[0] - lo[0]) / tiles
         ys = np.linspace(lo[1] - pad, hi[1] + pad, tiles + 1) + shift * (hi[1] - lo[1]) / tiles
         for ix in range(tiles):
@@ -400,9 +444,6 @@ def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
                 results.append(_tile_job(job))
                 bar.update()
         else:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
-
             ctx = mp.get_context("spawn" if os.name == "nt" else "fork")
             with ProcessPoolExecutor(max_workers=processes, mp_context=ctx) as pool:
                 for r in pool.map(_tile_job, jobs):
@@ -421,10 +462,10 @@ def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
     v, f = manifold_arrays(machined)
     t4 = time.perf_counter()
     facet = radius * (1.0 / math.cos(math.pi / segments) - 1.0)
+    reach_max = float(max((float(r.max()) for r in reaches if len(r)), default=0.0))
     return SimulationResult(
         machined=machined, vertices=v, faces=f, n_poses=n_poses, n_hulls=n_hulls,
-        n_culled=n_culled,
-        reach=float(max((float(r.max()) for r in reaches if len(r)), default=0.0)), segments=int(segments), facet_error=facet,
+        n_culled=n_culled, reach=reach_max, segments=int(segments), facet_error=facet,
         coarsen_tol=coarsen_tol, hull_sagitta=sagitta,
         resolution=facet + coarsen_tol + sagitta, tiles=tiles, processes=processes,
         timings_s={"coarsen": t1 - t0, "hulls": t2 - t1, "union_subtract": t3 - t2,

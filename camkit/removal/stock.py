@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from camkit.errors import InputError
+from camkit.removal._mesh import check_manifold, to_manifold
 
 __all__ = ["box_stock", "offset_stock", "stl_stock", "surface_samples", "STOCK_GRID"]
 
@@ -50,8 +51,6 @@ def box_stock(surface, margin):
     manifold3d.Manifold
     """
     import manifold3d as m3d
-
-    from camkit.removal._mesh import check_manifold
 
     margin = float(margin)
     if not (margin >= 0 and np.isfinite(margin)):
@@ -114,16 +113,16 @@ def offset_stock(surface, side, thickness, floor_margin=None, n=STOCK_GRID,
         Depth of the floor below the surface's lowest point (default ``10 * thickness``,
         at least 0.1 of the surface's size).
     n : int, optional
+        Samples per parameter direction of the sheet.
     edge_margin : float, optional
         The sheet is extended past the surface's edges by this much (default
-        ``10 * thickness``) so that the edges are covered.
+        ``10 * thickness``, at most 0.05 of the surface's size) so that the edges are
+        covered.
 
     Returns
     -------
     manifold3d.Manifold
     """
-    from camkit.removal._mesh import to_manifold
-
     thickness = float(thickness)
     if not (thickness > 0 and np.isfinite(thickness)):
         raise InputError(f"stock thickness must be positive, got {thickness}",
@@ -133,13 +132,12 @@ def offset_stock(surface, side, thickness, floor_margin=None, n=STOCK_GRID,
     tool_n = side * nrm
     up = tool_n.reshape(-1, 3).mean(axis=0)
     up /= np.linalg.norm(up)
-    size0 = float(np.linalg.norm(pts.reshape(-1, 3).max(0) - pts.reshape(-1, 3).min(0)))
+    size = float(np.linalg.norm(pts.reshape(-1, 3).max(0) - pts.reshape(-1, 3).min(0)))
     if edge_margin is None:
-        edge_margin = min(10.0 * thickness, 0.05 * size0)
+        edge_margin = min(10.0 * thickness, 0.05 * size)
     top = _extend_grid(pts + thickness * tool_n, float(edge_margin))
     n = top.shape[0]
     top = top.reshape(-1, 3)
-    size = float(np.linalg.norm(pts.reshape(-1, 3).max(0) - pts.reshape(-1, 3).min(0)))
     if floor_margin is None:
         floor_margin = max(10.0 * thickness, 0.1 * size)
     floor = float(min((pts.reshape(-1, 3) @ up).min(), (top @ up).min())) - float(floor_margin)
@@ -190,8 +188,6 @@ def stl_stock(path):
         winding, or refused by manifold3d (``status()``).
     """
     import trimesh
-
-    from camkit.removal._mesh import to_manifold
 
     src = str(path)
     p = Path(path)

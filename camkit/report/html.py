@@ -4,6 +4,9 @@ Figures are rendered with matplotlib's Agg backend and embedded as base64 PNGs, 
 ``report.html`` opens anywhere without its directory. Next to it: ``machined.stl`` (the
 simulated machined stock) and ``deviation.ply`` (the design surface as a grid mesh with
 vertex colours from the deviation map; colours survive PLY, not STL).
+
+matplotlib (and trimesh) load only when a report is written: this module is imported
+by :mod:`camkit.pipeline`, which plans without them.
 """
 from __future__ import annotations
 
@@ -11,29 +14,51 @@ import base64
 import html
 import io
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 
-__all__ = ["write_report", "PassView", "deviation_colors", "pass_profiles"]
+from camkit.io.atomic import atomic_write_bytes, atomic_write_text
+from camkit.progress import Progress
 
+__all__ = ["write_report", "deviation_colors", "pass_profiles"]
 
-class PassView(dict):
-    """What the report shows of one pass (a dict with these keys):
-
-    ``name`` (str), ``tips``, ``axes`` ((m, 3) poses, the GOTOs or the motion's samples),
-    optional ``pose_gouge`` ((m,) gouge per pose from the program's own checks; > 0 is a
-    gouge), ``before`` (``{"points": (k, 3) CC points, "gouge": (k,)}``: the default
-    posture's gouge before correction, paper Fig. 8a) and ``fit_h`` (``(x, h)`` material
-    left along the pass from the exact swept surface).
-    """
+#: Resolution of the embedded PNG figures (dots per inch): sharp at the page width,
+#: small enough to keep ``report.html`` a few MB.
+FIGURE_DPI = 90
+#: Surface samples per parameter direction of the tool-path figure and of each round's
+#: (smaller) figure: a shaded backdrop, not a measurement.
+PATH_FIGURE_GRID = 41
+ROUNDS_FIGURE_GRID = 31
+#: Postures drawn per pass in the tool-path figure (plus every gouging one): more would
+#: hide the path.
+MAX_POSTURES_DRAWN = 40
+#: Length of a drawn tool axis, in cutter radii.
+POSTURE_LENGTH_RADII = 4
+#: Cutter radius assumed for that drawing when none is given.
+DEFAULT_DRAWING_RADIUS = 0.1
+#: Round figures per row.
+ROUNDS_PER_ROW = 4
+#: Camera of the 3-D figures (degrees): looking down at the front-left corner.
+VIEW_ELEVATION = 35
+VIEW_AZIMUTH = -60
+#: Colour of grid points the stock does not cover (grey, opaque).
+NOT_COVERED_RGBA = (0.6, 0.6, 0.6, 1.0)
+#: Gouge regions starred in the deviation map, and regions listed in the HTML tables.
+MAP_REGION_MARKERS = 10
+MAX_GOUGE_ROWS = 20
+MAX_EXCESS_ROWS = 10
+#: Decimals of points and parameters in the tables (uv extents one fewer).
+TABLE_DECIMALS = 4
 
 
 def _png(fig) -> str:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
     import matplotlib.pyplot as plt
 
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=FIGURE_DPI, bbox_inches="tight")
     plt.close(fig)
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
@@ -54,7 +79,7 @@ def deviation_colors(dmap):
     cmap = matplotlib.colormaps[name]
     d = dmap.deviation
     rgba = cmap(norm(np.nan_to_num(d, nan=0.0)))
-    rgba[np.isnan(d)] = (0.6, 0.6, 0.6, 1.0)
+    rgba[np.isnan(d)] = NOT_COVERED_RGBA
     return (rgba * 255).astype(np.uint8)
 
 
@@ -73,8 +98,6 @@ def _grid_mesh(dmap):
 def pass_profiles(dmap, passes):
     """Per pass: for each pose, min and max in-band deviation of the grid points whose
     nearest pose it is: ``[(min (m,), max (m,)), ...]`` (NaN where none)."""
-    from scipy.spatial import cKDTree
-
     tips = np.concatenate([np.asarray(p["tips"], float) for p in passes]) if passes else np.zeros((0, 3))
     if len(tips) == 0:
         return []
@@ -85,7 +108,7 @@ def pass_profiles(dmap, passes):
     if len(sel) == 0:
         return out
     _, j = cKDTree(tips).query(dmap.points[sel])
-    for k, jj in zip(sel, j):
+    for k, jj in zip(sel, j, strict=True):
         lo, hi = out[owner[jj]]
         d = dmap.deviation[k]
         i = local[jj]
@@ -98,7 +121,7 @@ def _fig_path(surface, passes, dmap, radius):
     import matplotlib.pyplot as plt
 
     (u0, u1), (v0, v1) = surface.domain
-    g = 41
+    g = PATH_FIGURE_GRID
     uu, vv = np.meshgrid(np.linspace(u0, u1, g), np.linspace(v0, v1, g), indexing="ij")
     P = surface.evaluate(uu.ravel(), vv.ravel()).reshape(g, g, 3)
     has_before = any(p.get("before") is not None for p in passes)
@@ -126,17 +149,19 @@ def _fig_path(surface, passes, dmap, radius):
             ax.plot(*tips.T, color="k", lw=1.0)
             pg = p.get("pose_gouge")
             bad = (np.asarray(pg) > tol) if pg is not None else np.zeros(len(tips), bool)
-            step = max(1, len(tips) // 40)
+            step = max(1, len(tips) // MAX_POSTURES_DRAWN)
             for i in list(range(0, len(tips), step)) + list(np.nonzero(bad)[0]):
-                top = tips[i] + 4 * radius * axes[i]
+                top = tips[i] + POSTURE_LENGTH_RADII * radius * axes[i]
                 ax.plot(*np.stack([tips[i], top]).T, color="red" if bad[i] else "tab:blue",
                         lw=1.6 if bad[i] else 0.8)
         if dmap.worst is not None and c == ncol - 1:
             ax.scatter(*np.asarray(dmap.worst["point"])[:, None], c="magenta", s=80,
                        marker="*", depthshade=False)
         ax.set_title(titles[c], fontsize=9)
-        ax.set_xlabel("x"); ax.set_ylabel("y"); ax.set_zlabel("z")
-        ax.view_init(elev=35, azim=-60)
+        ax.set_xlabel("x")
+        ax.set_ylabel("y")
+        ax.set_zlabel("z")
+        ax.view_init(elev=VIEW_ELEVATION, azim=VIEW_AZIMUTH)
     return _png(fig)
 
 
@@ -150,10 +175,10 @@ def _fig_rounds(surface, p):
     if not rounds:
         return None
     (u0, u1), (v0, v1) = surface.domain
-    g = 31
+    g = ROUNDS_FIGURE_GRID
     uu, vv = np.meshgrid(np.linspace(u0, u1, g), np.linspace(v0, v1, g), indexing="ij")
     P = surface.evaluate(uu.ravel(), vv.ravel()).reshape(g, g, 3)
-    ncol = min(len(rounds), 4)
+    ncol = min(len(rounds), ROUNDS_PER_ROW)
     nrow = -(-len(rounds) // ncol)
     fig = plt.figure(figsize=(4.2 * ncol, 3.8 * nrow))
     for i, rd in enumerate(rounds):
@@ -169,8 +194,10 @@ def _fig_rounds(surface, p):
         label = "initial motion" if i == 0 else f"modification {i}"
         ax.set_title(f"{label}: {len(rd['cl'])} CLs, {len(rd['gouge'])} gouging samples, "
                      f"{len(rd['fit'])} out of tolerance", fontsize=7)
-        ax.view_init(elev=35, azim=-60)
-        ax.set_xticklabels([]); ax.set_yticklabels([]); ax.set_zticklabels([])
+        ax.view_init(elev=VIEW_ELEVATION, azim=VIEW_AZIMUTH)
+        ax.set_xticklabels([])
+        ax.set_yticklabels([])
+        ax.set_zticklabels([])
     return _png(fig)
 
 
@@ -184,21 +211,21 @@ def _fig_map(dmap):
     fig, axs = plt.subplots(1, 2, figsize=(13, 5.2))
     im = axs[0].pcolormesh(uv[..., 1], uv[..., 0], np.ma.masked_invalid(d), cmap=name,
                            norm=norm, shading="auto")
-    axs[0].set_xlabel("v"); axs[0].set_ylabel("u")
+    axs[0].set_xlabel("v")
+    axs[0].set_ylabel("u")
     axs[0].set_title("signed deviation on the design surface (u, v)\n"
                      "red = gouge, blue = material left, clipped at the band")
-    for r in dmap.gouge_regions[:10]:
+    for r in dmap.gouge_regions[:MAP_REGION_MARKERS]:
         axs[0].plot(r["uv"][1], r["uv"][0], "k*", ms=10)
     fig.colorbar(im, ax=axs[0], label="deviation")
     P = dmap.points.reshape(nu, nv, 3)
-    import warnings
-
     with warnings.catch_warnings():  # a curved patch's (x, y) are not monotonic cell centres
         warnings.simplefilter("ignore", UserWarning)
         im2 = axs[1].pcolormesh(P[..., 0], P[..., 1], np.ma.masked_invalid(d), cmap=name,
                                 norm=norm, shading="auto")
     axs[1].set_aspect("equal")
-    axs[1].set_xlabel("x"); axs[1].set_ylabel("y")
+    axs[1].set_xlabel("x")
+    axs[1].set_ylabel("y")
     axs[1].set_title("the same, plan view (x, y)")
     fig.colorbar(im2, ax=axs[1], label="deviation")
     return _png(fig)
@@ -223,7 +250,7 @@ def _fig_hist(dmap):
     return _png(fig)
 
 
-def _fig_pass(dmap, p, prof, tol):
+def _fig_pass(p, prof, tol):
     import matplotlib.pyplot as plt
 
     lo, hi = prof
@@ -248,6 +275,10 @@ def _fig_pass(dmap, p, prof, tol):
     ax.set_title(p.get("name", "pass"))
     ax.legend(fontsize=7, loc="upper right")
     return _png(fig)
+
+
+def _rounded(values, decimals=TABLE_DECIMALS):
+    return [round(x, decimals) for x in values]
 
 
 def _table(rows):
@@ -280,15 +311,25 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
         An existing directory (e.g. the temporary one of ``atomic_output_dir``); each
         file is written atomically.
     surface : Surface
-    passes : list of PassView / dict
-        See :class:`PassView`.
+    passes : list of dict
+        What the report shows of each pass: ``name`` (str), ``tips``, ``axes`` ((m, 3)
+        poses, the GOTOs or the motion's samples) and optionally ``pose_gouge`` ((m,)
+        gouge per pose from the program's own checks; > 0 is a gouge), ``before``
+        (``{"points": (k, 3) CC points, "gouge": (k,)}``: the default posture's gouge
+        before correction, paper Fig. 8a), ``fit_h`` (``(x, h)`` material left along
+        the pass from the exact swept surface) and ``rounds`` (per verify-and-modify
+        round: ``path``, ``cl``, ``gouge``, ``fit`` point arrays, paper Fig. 9).
     deviation_map : camkit.removal.compare.DeviationMap
     summary : dict
         Shown as a table (the ``verify.json`` or ``summary.json`` content).
     machined : SimulationResult or trimesh.Trimesh, optional
         Written as ``machined.stl``.
     radius : float, optional
-        Cutter radius (posture drawing scale).
+        Cutter radius (posture drawing scale; default ``DEFAULT_DRAWING_RADIUS``).
+    title : str, optional
+        The page's title and heading.
+    progress : bool, optional
+        Progress on stderr.
 
     Returns
     -------
@@ -298,21 +339,24 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
     import matplotlib
 
     matplotlib.use("Agg", force=True)
-    from camkit.io.atomic import atomic_write_bytes, atomic_write_text
-    from camkit.progress import Progress
-
     out_dir = Path(out_dir)
     dm = deviation_map
-    radius = float(radius or 0.1)
-    with Progress(4 + len(passes), "report: figures", enabled=progress) as bar:
-        fig_path = _fig_path(surface, passes, dm, radius); bar.update()
-        fig_map = _fig_map(dm); bar.update()
-        fig_hist = _fig_hist(dm); bar.update()
+    radius = float(radius or DEFAULT_DRAWING_RADIUS)
+    # steps: path, map and histogram figures, one per pass, the mesh files
+    with Progress(3 + len(passes) + 1, "report: figures", enabled=progress) as bar:
+        fig_path = _fig_path(surface, passes, dm, radius)
+        bar.update()
+        fig_map = _fig_map(dm)
+        bar.update()
+        fig_hist = _fig_hist(dm)
+        bar.update()
         profs = pass_profiles(dm, passes)
         figs_pass, figs_rounds = [], []
-        for p, prof in zip(passes, profs):
-            figs_pass.append(_fig_pass(dm, p, prof, dm.gouge_tolerance))
-            figs_rounds.append(_fig_rounds(surface, p)); bar.update()
+        # no profiles when no pass has a pose: then no pass figures either
+        for p, prof in zip(passes, profs, strict=False):
+            figs_pass.append(_fig_pass(p, prof, dm.gouge_tolerance))
+            figs_rounds.append(_fig_rounds(surface, p))
+            bar.update()
         ply = _grid_mesh(dm).export(file_type="ply")
         atomic_write_bytes(out_dir / "deviation.ply", ply if isinstance(ply, bytes) else ply.encode())
         if machined is not None:
@@ -327,16 +371,17 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
                f'{dm.gouge_tolerance:g}.</p>' if ok else
                f'<p class="bad">{st["gouge_points"]} grid points gouged beyond '
                f'gouge_tolerance {dm.gouge_tolerance:g}; deepest {st["max_gouge"]:.4g} at '
-               f'{[round(x, 4) for x in dm.worst["point"]]}.</p>')
+               f'{_rounded(dm.worst["point"])}.</p>')
     regions = "".join(
         f"<tr><td>{i + 1}</td><td>{r['n_points']}</td><td>{r['depth']:.5g}</td>"
-        f"<td>{[round(x, 4) for x in r['point']]}</td><td>{[round(x, 4) for x in r['uv']]}</td>"
-        f"<td>{[round(x, 3) for x in r['uv_min']]} .. {[round(x, 3) for x in r['uv_max']]}</td></tr>"
-        for i, r in enumerate(dm.gouge_regions[:20]))
+        f"<td>{_rounded(r['point'])}</td><td>{_rounded(r['uv'])}</td>"
+        f"<td>{_rounded(r['uv_min'], TABLE_DECIMALS - 1)} .. "
+        f"{_rounded(r['uv_max'], TABLE_DECIMALS - 1)}</td></tr>"
+        for i, r in enumerate(dm.gouge_regions[:MAX_GOUGE_ROWS]))
     excess = "".join(
         f"<tr><td>{i + 1}</td><td>{r['n_points']}</td><td>{r['depth']:.5g}</td>"
-        f"<td>{[round(x, 4) for x in r['point']]}</td></tr>"
-        for i, r in enumerate(dm.excess_regions[:10]))
+        f"<td>{_rounded(r['point'])}</td></tr>"
+        for i, r in enumerate(dm.excess_regions[:MAX_EXCESS_ROWS]))
     flat = [(k, v) for k, v in summary.items() if not isinstance(v, (dict, list))]
     nested = [(k, v) for k, v in summary.items() if isinstance(v, (dict, list))]
     parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
@@ -367,7 +412,7 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
              ("<table><tr><th>#</th><th>points</th><th>max</th><th>at</th></tr>"
               f"{excess}</table>" if excess else "<p>none</p>"),
              "<h2>Per pass</h2>"]
-    for p, f, fr in zip(passes, figs_pass, figs_rounds):
+    for p, f, fr in zip(passes, figs_pass, figs_rounds, strict=False):  # see the figures
         parts.append(f"<h3>{html.escape(str(p.get('name', 'pass')))}</h3>"
                      f"<img alt='pass' src='data:image/png;base64,{f}'>")
         if fr is not None:

@@ -11,13 +11,36 @@ import math
 import time
 from pathlib import Path
 
+import numpy as np
+from scipy.spatial import cKDTree
+
 from camkit.errors import InputError
-from camkit.options import comparison_band
+from camkit.io.atomic import atomic_output_dir, atomic_write_text
+from camkit.io.surface_file import load_surface
+from camkit.options import OPERATION_DEFAULTS, comparison_band
+from camkit.post.apt import read_apt
+from camkit.removal._mesh import to_trimesh
+from camkit.removal.compare import DEFAULT_GRID, deviation_map
+from camkit.removal.simulate import machine
+from camkit.removal.stock import box_stock, offset_stock, stl_stock
+from camkit.report.html import write_report
+from camkit.toolpath.frames import tool_side_sign
 
 __all__ = ["verify_apt", "report_run", "make_stock", "simulate_and_compare",
            "VERIFY_FORMAT"]
 
 VERIFY_FORMAT = "camkit.verify/1"
+#: Default offset-stock allowance, as a divisor of the cutter radius (``radius / 6``):
+#: thin enough to simulate fast, thick enough to show material left by the pass.
+OFFSET_MARGIN_DIVISOR = 6.0
+#: A pose's gouge (without the program's own checks) is the deepest gouge of the grid
+#: points within this many cutter radii of its tip: the bottom disc plus a small slack
+#: for the grid spacing.
+POSE_GOUGE_REACH = 1.05
+#: Gouge and excess regions listed in ``verify.json`` (the deepest first).
+MAX_JSON_REGIONS = 50
+#: Decimals of the wall-clock times in ``verify.json``.
+TIMING_DECIMALS = 4
 
 
 def _positive(name, value):
@@ -36,11 +59,9 @@ def make_stock(surface, side, stock, margin, radius):
     """``stock``: ``None``/``"offset"`` (the part offset by ``margin``, default
     ``radius / 6``), ``"box"`` (bounds + ``margin``, default ``radius``), or an STL
     path. Returns ``(Manifold, description dict)``."""
-    from camkit.removal.stock import box_stock, offset_stock, stl_stock
-
     kind = "offset" if stock in (None, "offset") else ("box" if stock == "box" else "stl")
     if kind == "offset":
-        m = radius / 6.0 if margin is None else _positive("margin", margin)
+        m = radius / OFFSET_MARGIN_DIVISOR if margin is None else _positive("margin", margin)
         return offset_stock(surface, side, m), {"kind": "offset", "thickness": m}
     if kind == "box":
         m = radius if margin is None else float(margin)
@@ -49,15 +70,12 @@ def make_stock(surface, side, stock, margin, radius):
 
 
 def simulate_and_compare(surface, side, stock, passes, radius, length, *, band,
-                         gouge_tolerance, tolerance, grid=201, progress=False, **sim):
+                         gouge_tolerance, tolerance, grid=DEFAULT_GRID, progress=False, **sim):
     """Machine ``stock`` along ``passes`` ([(tips, axes), ...]) and compare.
 
-    Returns ``(SimulationResult, DeviationMap)``.
+    ``grid`` is the deviation map's points per parameter direction; ``sim`` goes to
+    :func:`camkit.removal.simulate.machine`. Returns ``(SimulationResult, DeviationMap)``.
     """
-    from camkit.removal._mesh import to_trimesh
-    from camkit.removal.compare import deviation_map
-    from camkit.removal.simulate import machine
-
     sim_res = machine(stock, [t for t, _ in passes], [a for _, a in passes], radius, length,
                       surface=surface, band=band, progress=progress, **sim)
     dmap = deviation_map(sim_res.mesh, surface, side, n=grid, band=band,
@@ -72,14 +90,11 @@ def _sim_dict(sim):
             "coarsen_tol": sim.coarsen_tol, "hull_sagitta": sim.hull_sagitta,
             "resolution": sim.resolution, "tiles": sim.tiles, "processes": sim.processes,
             "removed_volume": sim.removed_volume,
-            "timings_s": {k: round(v, 4) for k, v in sim.timings_s.items()}}
+            "timings_s": {k: round(v, TIMING_DECIMALS) for k, v in sim.timings_s.items()}}
 
 
 def _worst_location(dmap, passes, moves=None):
     """The worst gouge with the nearest pose (pass, index, APT line)."""
-    import numpy as np
-    from scipy.spatial import cKDTree
-
     if dmap.worst is None:
         return None
     w = dict(dmap.worst)
@@ -95,24 +110,23 @@ def _worst_location(dmap, passes, moves=None):
 
 
 def _pose_gouge(dmap, tips, radius):
-    """Per pose: the deepest gouge of the grid points within ``radius`` of its tip."""
-    import numpy as np
-    from scipy.spatial import cKDTree
-
+    """Per pose: the deepest gouge of the grid points within ``POSE_GOUGE_REACH`` radii of
+    its tip."""
     g = np.zeros(len(tips))
     bad = np.nonzero(np.nan_to_num(dmap.deviation) < -dmap.gouge_tolerance)[0]
     if len(bad) == 0:
         return g
     tree = cKDTree(dmap.points[bad])
-    for i, lst in enumerate(tree.query_ball_point(tips, radius * 1.05)):
+    for i, lst in enumerate(tree.query_ball_point(tips, radius * POSE_GOUGE_REACH)):
         if lst:
             g[i] = float(-dmap.deviation[bad[lst]].min())
     return g
 
 
 def verify_apt(surface_path, apt_path, radius, length, stock=None, out_dir=None,
-               gouge_tolerance=0.001, tolerance=0.01, margin=None, band=None, grid=201,
-               progress=False, **sim):
+               gouge_tolerance=OPERATION_DEFAULTS["gouge_tolerance"],
+               tolerance=OPERATION_DEFAULTS["tolerance"], margin=None, band=None,
+               grid=DEFAULT_GRID, progress=False, **sim):
     """Verify an APT program against a design surface by material-removal simulation.
 
     Parameters
@@ -129,12 +143,19 @@ def verify_apt(surface_path, apt_path, radius, length, stock=None, out_dir=None,
         If given, ``report.html``, ``verify.json``, ``machined.stl`` and
         ``deviation.ply`` are written there atomically (all or nothing).
     gouge_tolerance, tolerance : float
+        Limits of the gouge and of the material left (default: the pipeline's,
+        :data:`camkit.options.OPERATION_DEFAULTS`).
     margin : float, optional
-        Offset thickness / box margin.
+        Offset thickness (default ``radius / OFFSET_MARGIN_DIVISOR``) / box margin
+        (default ``radius``).
     band : float, optional
         Comparison band (default :func:`camkit.options.comparison_band`).
     grid : int
         Deviation grid points per parameter direction.
+    progress : bool
+        Progress on stderr.
+    **sim
+        Passed to :func:`camkit.removal.simulate.machine` (``segments``, ``tiles`` ...).
 
     Returns
     -------
@@ -143,13 +164,6 @@ def verify_apt(surface_path, apt_path, radius, length, stock=None, out_dir=None,
         ``worst`` (``depth, point, uv, pass, goto_index, apt_line``), ``stats``,
         ``gouge_regions``, ``simulation``, ...
     """
-    import numpy as np
-
-    from camkit.geometry import surface as _s  # noqa: F401 - fail early on a bad install
-    from camkit.io.atomic import atomic_output_dir, atomic_write_text
-    from camkit.post.apt import read_apt
-    from camkit.toolpath.frames import tool_side_sign
-
     t0 = time.perf_counter()
     radius = _positive("radius", radius)
     length = _positive("length", length)
@@ -158,9 +172,7 @@ def verify_apt(surface_path, apt_path, radius, length, stock=None, out_dir=None,
     for name, p in (("surface", surface_path), ("apt", apt_path)):
         if not isinstance(p, dict) and not Path(p).is_file():
             raise InputError(f"{name} file not found", source=str(p))
-    import camkit
-
-    surface = camkit.load_surface(surface_path)
+    surface = load_surface(surface_path)
     program = read_apt(apt_path)
     passes = [(t, a) for t, a in program.pass_arrays() if len(t)]
     if not passes:
@@ -191,14 +203,12 @@ def verify_apt(surface_path, apt_path, radius, length, stock=None, out_dir=None,
         "worst": _worst_location(dmap, passes, moves),
         "resolution": sim_res.resolution,
         "stats": st,
-        "gouge_regions": dmap.gouge_regions[:50],
-        "excess_regions": dmap.excess_regions[:50],
+        "gouge_regions": dmap.gouge_regions[:MAX_JSON_REGIONS],
+        "excess_regions": dmap.excess_regions[:MAX_JSON_REGIONS],
         "simulation": _sim_dict(sim_res),
     }
-    result["timings_s"] = {"total": round(time.perf_counter() - t0, 4)}
+    result["timings_s"] = {"total": round(time.perf_counter() - t0, TIMING_DECIMALS)}
     if out_dir is not None:
-        from camkit.report.html import write_report
-
         views = []
         for i, (t, a) in enumerate(passes):
             views.append({"name": f"pass {i + 1} ({len(t)} GOTOs)", "tips": t, "axes": a,
@@ -209,10 +219,9 @@ def verify_apt(surface_path, apt_path, radius, length, stock=None, out_dir=None,
             write_report(tmp, surface, views, dmap, summary, machined=sim_res,
                          radius=radius, title=f"camkit verify: {Path(str(apt_path)).name}",
                          progress=progress)
-            result["timings_s"]["total"] = round(time.perf_counter() - t0, 4)
+            result["timings_s"]["total"] = round(time.perf_counter() - t0, TIMING_DECIMALS)
             atomic_write_text(Path(tmp) / "verify.json",
                               json.dumps(result, indent=1, default=float) + "\n")
-    del np
     return result
 
 
@@ -223,8 +232,6 @@ ROUND_SAMPLES = 24
 def _round_views(r, surface, radius):
     """Per verify-and-modify round (paper Fig. 9): the CC-point path ``P(0, t)`` of the
     motion, its CLs, the gouging/colliding samples and the design points out of tolerance."""
-    import numpy as np
-
     cc = np.array([radius, 0.0, 0.0])
     out = []
     for motion, gouge_x, fit_w in getattr(r, "history", ()):
@@ -238,7 +245,7 @@ def _round_views(r, surface, radius):
     return out
 
 
-def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=201,
+def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=DEFAULT_GRID,
                progress=False, **sim):
     """The report for camkit's own run (``output.report: true``).
 
@@ -248,17 +255,18 @@ def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=20
     shows the default posture's gouge at the initial CC points (before correction,
     paper Fig. 8a) next to the corrected motion's per-pose gouge (Fig. 9).
 
+    Parameters
+    ----------
+    result : camkit.pipeline.RunResult
+    out_dir : path, optional
+    stock, margin, band, grid, progress, **sim
+        As for :func:`verify_apt`; the tolerances and the cutter are the run's.
+
     Returns
     -------
     dict
         The ``verify.json`` content.
     """
-    import numpy as np
-
-    from camkit.io.atomic import atomic_write_text
-    from camkit.report.html import write_report
-    from camkit.toolpath.frames import tool_side_sign
-
     cfg = result.config
     radius, length = float(cfg.cutter.radius), float(cfg.cutter.length)
     gt, tol = float(cfg.operation.gouge_tolerance), float(cfg.operation.tolerance)
@@ -287,8 +295,6 @@ def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=20
             chk = r.check
             tips_x, _ = r.motion.tip_axis(np.asarray(chk.x, float))
             g = np.asarray(chk.checks.gouge, float)
-            from scipy.spatial import cKDTree
-
             _, j = cKDTree(tips_x).query(np.asarray(p.tips, float))
             v["pose_gouge"] = g[j]
             v["fit_h"] = (np.asarray(chk.fit_w, float), np.asarray(chk.fit_h, float))
@@ -303,7 +309,7 @@ def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=20
            "max_gouge": st["max_gouge"], "max_excess": st["max_excess"],
            "gouge_points": st["gouge_points"], "excess_points": st["excess_points"],
            "worst": _worst_location(dmap, passes), "resolution": sim_res.resolution,
-           "stats": st, "gouge_regions": dmap.gouge_regions[:50],
+           "stats": st, "gouge_regions": dmap.gouge_regions[:MAX_JSON_REGIONS],
            "simulation": _sim_dict(sim_res)}
     target = Path(out_dir or getattr(result, "out_dir", None) or cfg.output.dir)
     target.mkdir(parents=True, exist_ok=True)

@@ -62,7 +62,7 @@ class PassCLs:
     def with_postures(self, index, lead, tilt, poses) -> PassCLs:
         """The same CLs with new postures (and their poses) at ``index``."""
         new = [a.copy() for a in (self.lead, self.tilt, self.poses)]
-        for arr, val in zip(new, (lead, tilt, poses)):
+        for arr, val in zip(new, (lead, tilt, poses), strict=True):
             arr[index] = val
         return PassCLs(self.w, self.uv, self.cc, *new)
 

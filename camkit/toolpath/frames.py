@@ -28,6 +28,7 @@ import numpy as np
 
 from camkit import options
 from camkit.geometry import dualquat as dqm
+from camkit.geometry.surface import Surface
 
 __all__ = ["PassCurve", "tool_side_sign", "local_frames", "cutter_poses", "TOOL_SIDES"]
 
@@ -61,7 +62,7 @@ class PassCurve:
     ``w`` is the running parameter; the cutting direction is increasing ``w``.
     """
 
-    surface: object
+    surface: Surface
     direction: str
     at: float
     side: float

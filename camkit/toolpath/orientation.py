@@ -19,15 +19,12 @@ The search is vectorised over all CC points and over chunks of candidate leads.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from camkit import options
 from camkit.toolpath.frames import PassCurve, cutter_poses, local_frames
-
-if TYPE_CHECKING:  # the verifier is passed in; it imports this package's frames
-    from camkit.verify.verifier import Verifier
+from camkit.verify.verifier import Verifier
 
 __all__ = ["OrientationRules", "Orientation", "orient", "local_min_lead", "MODES"]
 

@@ -12,6 +12,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
+
+from camkit.geometry.surface import Surface
 
 __all__ = ["SurfaceDistance", "SEED_GRID"]
 
@@ -37,15 +40,13 @@ class SurfaceDistance:
         ``+1`` / ``-1``: the tool side as a multiple of ``Su x Sv``.
     """
 
-    surface: object
+    surface: Surface
     side: float
-    _tree: object = field(init=False, repr=False)
+    _tree: cKDTree = field(init=False, repr=False)
     _seed_uv: np.ndarray = field(init=False, repr=False)
     boundary: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
-        from scipy.spatial import cKDTree
-
         (u0, u1), (v0, v1) = self.surface.domain
         su = np.linspace(u0, u1, SEED_GRID)
         sv = np.linspace(v0, v1, SEED_GRID)

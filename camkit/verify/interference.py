@@ -18,6 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from camkit.cutter import FlatEndCutter
+from camkit.verify.distance import SurfaceDistance
+
 __all__ = ["PoseChecks", "InterferenceChecker", "RIM_POINTS", "RINGS", "SIDE_AROUND", "SIDE_LEVELS"]
 
 #: Sample points on the rim of the bottom face.
@@ -65,14 +68,17 @@ class PoseChecks:
 class InterferenceChecker:
     """Exact per-pose checks of a flat-end cutter against one surface.
 
-    Parameters
+    Attributes
     ----------
     distance : SurfaceDistance
+        Signed distance to the design surface.
     cutter : FlatEndCutter
+    rim_points : int
+        Samples on the rim of the bottom face (:meth:`rim_points_for`).
     """
 
-    distance: object
-    cutter: object
+    distance: SurfaceDistance
+    cutter: FlatEndCutter
     rim_points: int = RIM_POINTS
 
     @staticmethod

@@ -171,7 +171,7 @@ def check_poses(verifier: Verifier, pose_at, x, limits: Limits):
             g = scene.swept_bottom_gouges(ma, mb, cutter.radius)
             keep = (s | g) & ok_mid
             nxt.append((a[keep], b[keep], s[keep]))
-        lo, hi, sh = (np.concatenate(parts_) for parts_ in zip(*nxt))
+        lo, hi, sh = (np.concatenate(parts_) for parts_ in zip(*nxt, strict=True))
     if lo.size:  # FCL still flags: the scene's surface points decide (rib, bulge)
         for xk, shk in ((lo, sh), (0.5 * (lo + hi), sh), (hi, sh)):
             xs.append(xk)

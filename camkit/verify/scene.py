@@ -24,7 +24,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import fcl
 import numpy as np
+from scipy.spatial import cKDTree
 
 __all__ = ["CollisionScene", "HULL_CIRCLE_POINTS"]
 
@@ -39,11 +41,10 @@ _ONE_FACE = np.array([3, 0, 1, 2], dtype=np.int32)
 
 
 def _bvh(vertices, faces):
-    import fcl
-
     model = fcl.BVHModel()
     model.beginModel(len(vertices), len(faces))
-    model.addSubModel(np.ascontiguousarray(vertices, dtype=float), np.ascontiguousarray(faces, dtype=np.int32))
+    model.addSubModel(np.ascontiguousarray(vertices, dtype=float),
+                      np.ascontiguousarray(faces, dtype=np.int32))
     model.endModel()
     return fcl.CollisionObject(model, fcl.Transform())
 
@@ -95,13 +96,11 @@ class CollisionScene:
     gouge_limit: float
     surface_points: np.ndarray
     surface_uv: np.ndarray
-    _gouge: object = field(init=False, repr=False)
-    _clear: object = field(init=False, repr=False)
-    _points: object = field(init=False, repr=False)
+    _gouge: fcl.CollisionObject | None = field(init=False, repr=False)
+    _clear: fcl.CollisionObject = field(init=False, repr=False)
+    _points: cKDTree = field(init=False, repr=False)
 
     def __post_init__(self):
-        from scipy.spatial import cKDTree
-
         object.__setattr__(self, "_points", cKDTree(self.surface_points))
         gouge = _bvh(self.gouge_vertices, self.gouge_faces) if len(self.gouge_faces) else None
         object.__setattr__(self, "_gouge", gouge)
@@ -147,8 +146,6 @@ class CollisionScene:
         The bottom disc never leaves the neighbourhood of its pass, so per pass the
         gouge BVH can be this band: smaller, faster to query.
         """
-        from scipy.spatial import cKDTree
-
         if not self.has_gouge_mesh:
             return self
         d, _ = cKDTree(np.asarray(points, dtype=float)).query(self.gouge_vertices)
@@ -168,8 +165,6 @@ class CollisionScene:
         feeds hill climbing on larger ones), so no Qhull run is needed here: it would cost
         ten times the query. tests/test_scene.py checks this against true hull faces.
         """
-        import fcl
-
         geom = fcl.Convex(vertices_world, 1, _ONE_FACE)
         obj = fcl.CollisionObject(geom, fcl.Transform())
         return fcl.collide(obj, target, fcl.CollisionRequest(), fcl.CollisionResult()) > 0
@@ -255,8 +250,6 @@ class CollisionScene:
         ``fcl.Cylinder`` is centred on its origin along local ``z``, so it is placed at
         ``tip + (z_min + length) / 2 * axis``.
         """
-        import fcl
-
         m = np.asarray(matrices, dtype=float).reshape(-1, 4, 4)
         cyl = fcl.Cylinder(radius, length - z_min)
         centre = m[:, :3, 3] + 0.5 * (z_min + length) * m[:, :3, 2]
