@@ -61,6 +61,8 @@ OPERATION_DEFAULTS = {
     "on_infeasible": "error",
     "end_condition": "bessel",
     "smooth_postures": True,
+    # passes planned at once on a local process pool; None: the machine's cores
+    "workers": None,
 }
 
 #: Defaults of the optional ``output`` keys: feed in model units per minute, clearance

@@ -17,6 +17,7 @@ import json
 import os
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -296,7 +297,9 @@ def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
     progress : bool
     executor : concurrent.futures.Executor or dask.distributed.Client, optional
         Plans the passes as tasks (``executor.submit``), each worker building its own
-        scene; default: in this process, one after the other.
+        scene; default: a local process pool of ``operation.workers`` processes (the
+        machine's cores unless set) when there is more than one pass, else in this
+        process. The results are the same either way.
 
     Returns
     -------
@@ -305,11 +308,24 @@ def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
     stages = _Stages()
     ctx = run_context(config, progress, stages)
     op = config.operation
+    workers = min(op.workers or os.cpu_count() or 1, len(op.passes))
+    if executor is None and workers > 1:
+        _WORKER_CONTEXT["ctx"] = ctx  # forked workers start with it (no scene rebuilt)
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            return _plan_with(ctx, pool, progress, stages)
+    return _plan_with(ctx, executor, progress, stages)
+
+
+def _plan_with(ctx: RunContext, executor, progress, stages: _Stages) -> Plan:
+    config, op = ctx.config, ctx.config.operation
     if executor is None:
         results = [_plan_one(ctx, at, progress) for at in op.passes]
     else:
         futures = [executor.submit(_plan_job, config, float(at)) for at in op.passes]
-        results = [f.result() for f in futures]
+        results = []
+        for i, f in enumerate(futures):
+            results.append(f.result())
+            _say(progress, f"pass {i + 1}/{len(futures)} ({op.direction}={op.passes[i]:g}) planned")
     outcomes, skipped = [], []
     for item, times in results:
         for k, v in times.items():
@@ -355,7 +371,7 @@ def _check_links(outcomes, verifier: Verifier, clearance, limits: Limits):
             tt, ax = interpolate_tip_axis(ta, aa, tb, ab, si)
             return pose_matrices(tt, ax)
 
-        x, checks, _ = verifier.check_poses(pose_at, s, limits)
+        x, checks, _ = verifier.check_poses(pose_at, s, limits, prove_clear=True)
         samples += len(x)
         depth = np.maximum(checks.gouge, checks.collision)
         # the plunge ends on the CC point and the retract starts there: that contact is

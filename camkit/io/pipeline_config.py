@@ -19,7 +19,8 @@ Keys (``*`` = required)::
                     max_iterations int in [1, 1000]; samples_per_segment int in
                     [4, 4096]; at most 100000 passes;
                     on_infeasible error|skip; end_condition bessel|natural;
-                    smooth_postures bool
+                    smooth_postures bool; workers int in [1, 1024] (default: the
+                    machine's cores; 1 plans in this process)
     output:         dir (relative to the pipeline file; default out/<name>);
                     report bool; feedrate > 0; rapid_clearance > 0 (model units)
 
@@ -75,6 +76,7 @@ MIN_SAMPLES_PER_SEGMENT = 4
 #: Upper limits that catch typos (e.g. an extra digit) before a run takes hours.
 MAX_SAMPLES_PER_SEGMENT = 4096
 MAX_ITERATIONS = 1000
+MAX_WORKERS = 1024
 MAX_PASSES = 100_000
 
 
@@ -84,7 +86,7 @@ OPERATION_KEYS = ("strategy", "direction", "passes", "cc_tolerance", "tolerance"
                   "gouge_tolerance", "lead", "tilt", "max_lead", "max_tilt", "lead_step",
                   "tilt_step", "tool_side", "orientation", "max_iterations",
                   "samples_per_segment", "on_infeasible", "end_condition",
-                  "smooth_postures")
+                  "smooth_postures", "workers")
 OUTPUT_KEYS = ("dir", "report", "feedrate", "rapid_clearance")
 
 
@@ -127,6 +129,7 @@ class OperationSpec:
     on_infeasible: str = OPERATION_DEFAULTS["on_infeasible"]
     end_condition: str = OPERATION_DEFAULTS["end_condition"]
     smooth_postures: bool = OPERATION_DEFAULTS["smooth_postures"]
+    workers: int | None = OPERATION_DEFAULTS["workers"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -460,7 +463,9 @@ def _operation(ctx: _Ctx, data) -> OperationSpec:
                                         high=MAX_SAMPLES_PER_SEGMENT),
         on_infeasible=pick("on_infeasible", ON_INFEASIBLE),
         end_condition=pick("end_condition", END_CONDITIONS),
-        smooth_postures=ctx.boolean(d, sec, "smooth_postures", _OP["smooth_postures"]))
+        smooth_postures=ctx.boolean(d, sec, "smooth_postures", _OP["smooth_postures"]),
+        workers=(None if d.get("workers") is None else
+                 ctx.integer(d, sec, "workers", 1, low=1, high=MAX_WORKERS)))
 
 
 def _output(ctx: _Ctx, data, name: str, base_dir: Path, out_dir) -> OutputSpec:

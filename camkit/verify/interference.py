@@ -63,6 +63,19 @@ class PoseChecks:
         return PoseChecks(self.gouge[index], self.gouge_uv[index], self.collision[index],
                           self.collision_uv[index])
 
+    @staticmethod
+    def zeros(n):
+        """``n`` poses clear of the part: no depth, no deepest point (NaN parameters)."""
+        return PoseChecks(np.zeros(n), np.full((n, 2), np.nan), np.zeros(n), np.full((n, 2), np.nan))
+
+    def put(self, index, other: PoseChecks) -> PoseChecks:
+        """A copy with the poses at ``index`` (mask or indices) replaced by ``other``'s."""
+        out = PoseChecks(*(getattr(self, f).copy() for f in
+                           ("gouge", "gouge_uv", "collision", "collision_uv")))
+        for f in ("gouge", "gouge_uv", "collision", "collision_uv"):
+            getattr(out, f)[index] = getattr(other, f)
+        return out
+
 
 @dataclass(frozen=True, eq=False)
 class InterferenceChecker:

@@ -120,7 +120,7 @@ class MotionCheck:
         return int(np.count_nonzero(self.checks.collision > self.limits.gouge))
 
 
-def check_poses(verifier: Verifier, pose_at, x, limits: Limits):
+def check_poses(verifier: Verifier, pose_at, x, limits: Limits, prove_clear: bool = False):
     """Gouge and collision of the poses ``pose_at(x)``, refined where FCL flags.
 
     Parameters
@@ -132,6 +132,10 @@ def check_poses(verifier: Verifier, pose_at, x, limits: Limits):
     x : (n,) ndarray
         Increasing sample parameters.
     limits : Limits
+    prove_clear : bool
+        First prove poses clear of the part by FCL (:meth:`Verifier.clear_of_part`) and
+        measure exactly only the others: for moves away from the surface (links), where
+        most poses are clear and their exact check is the costly part.
 
     Returns
     -------
@@ -150,7 +154,17 @@ def check_poses(verifier: Verifier, pose_at, x, limits: Limits):
     side = np.zeros(len(x), bool)
     side[:-1] |= shank
     side[1:] |= shank
-    res = checker.check(mats, side_mask=side)
+
+    def exact(m, side_mask):
+        if not prove_clear:
+            return checker.check(m, side_mask=side_mask)
+        clear = verifier.clear_of_part(m)
+        out = PoseChecks.zeros(len(m))
+        if not clear.all():
+            out = out.put(~clear, checker.check(m[~clear], side_mask=side_mask[~clear]))
+        return out
+
+    res = exact(mats, side)
     xs, parts = [x], [res]
     fail = _pose_fails(res, limits)
     flagged = np.flatnonzero((shank | bottom) & ~fail[:-1] & ~fail[1:])
@@ -160,7 +174,7 @@ def check_poses(verifier: Verifier, pose_at, x, limits: Limits):
             break
         mid = 0.5 * (lo + hi)
         m_lo, m_mid, m_hi = pose_at(lo), pose_at(mid), pose_at(hi)
-        r_mid = checker.check(m_mid, side_mask=sh)
+        r_mid = exact(m_mid, sh)
         xs.append(mid)
         parts.append(r_mid)
         ok_mid = ~_pose_fails(r_mid, limits)

@@ -33,7 +33,7 @@ from camkit.verify import motion_check as mc
 from camkit.verify.distance import SurfaceDistance
 from camkit.verify.interference import InterferenceChecker, PoseChecks
 from camkit.verify.motion_check import Limits, MotionCheck
-from camkit.verify.scene import CollisionScene
+from camkit.verify.scene import CLEARANCE_MESH_FRACTION, CollisionScene
 
 __all__ = ["Verifier", "build_verifier", "Limits", "PASS_REACH", "PASS_BAND_POINTS"]
 
@@ -42,6 +42,10 @@ __all__ = ["Verifier", "build_verifier", "Limits", "PASS_REACH", "PASS_BAND_POIN
 PASS_REACH = 2.5
 #: Points of the pass curve that define that band.
 PASS_BAND_POINTS = 400
+#: :meth:`Verifier.clear_of_part` grows the cutter by this many times the clearance
+#: mesh's tolerance: twice covers the surface-to-mesh distance (chordal error plus the
+#: offset), the third is slack for the offset's interpolated normals.
+CLEAR_MARGIN = 3.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,6 +92,25 @@ class Verifier:
         return self.scene.has_gouge_mesh
 
     # -------------------------------------------------------------------------- checks
+    def clear_of_part(self, matrices) -> np.ndarray:
+        """Poses at which the whole cutter is provably clear of the part: ``(n,)`` bool.
+
+        The FCL clearance mesh lies on the air side of the surface, within
+        ``2 * CLEARANCE_MESH_FRACTION * r`` of it (its chordal error, then the same offset);
+        a cylinder grown by ``CLEAR_MARGIN`` times that on every side that does not meet the
+        mesh contains no surface point. With its tip on the tool side of the surface (a
+        finite positive signed distance: not beyond a patch edge) the whole cutter is then
+        in air, so its exact gouge and collision are 0.
+        """
+        m = np.asarray(matrices, dtype=float).reshape(-1, 4, 4)
+        c = self.cutter
+        grow = CLEAR_MARGIN * CLEARANCE_MESH_FRACTION * c.radius
+        clear = ~self.scene.shank_hits(m, c.radius + grow, -grow, c.length + grow)
+        if clear.any():
+            sd, _ = self.checker.distance(m[clear, :3, 3])
+            clear[clear] = np.isfinite(sd) & (sd > 0.0)
+        return clear
+
     def check_matrices(self, matrices) -> PoseChecks:
         """Exact gouge and collision at poses ``(n, 4, 4)``, the side measured where the
         FCL clearance mesh touches the shank."""
@@ -117,11 +140,11 @@ class Verifier:
         res = self.check_matrices(dqm.dq_to_matrix(poses))
         return poses, res.gouge, res.collision
 
-    def check_poses(self, pose_at, x, limits: Limits | None = None):
+    def check_poses(self, pose_at, x, limits: Limits | None = None, prove_clear: bool = False):
         """Gouge and collision along a path, refined where FCL flags
         (:func:`camkit.verify.motion_check.check_poses`); ``limits`` default: the
-        verifier's."""
-        return mc.check_poses(self, pose_at, x, limits or self.limits)
+        verifier's; ``prove_clear`` for moves away from the surface."""
+        return mc.check_poses(self, pose_at, x, limits or self.limits, prove_clear)
 
     def verify_motion(self, motion: RationalMotion, curve: PassCurve, w_knots,
                       samples_per_segment: int, limits: Limits | None = None) -> MotionCheck:
