@@ -68,3 +68,34 @@ def test_limits_override_and_refinement_bookkeeping(verifier):
     assert not check.ok and check.limits == strict
     # samples are sorted and include every uniform sample of every segment
     assert np.all(np.diff(check.x) >= 0) and len(check.x) >= 8 * motion.n_segments + 1
+
+
+def test_clear_of_part_proves_only_poses_in_air(verifier):
+    """A cutter high above the plane is proven clear; one touching it, one just above it
+    (within the clearance mesh's margin) and one below it (in the material) are not."""
+    from camkit.motion.linear import pose_matrices
+
+    z = np.array([2.0, 0.0, 0.01, -1.0])
+    tips = np.stack([np.ones(4), np.ones(4), z], 1)
+    clear = verifier.clear_of_part(pose_matrices(tips, np.tile([0.0, 0.0, 1.0], (4, 1))))
+    np.testing.assert_array_equal(clear, [True, False, False, False])
+
+
+def test_proving_clear_changes_no_figure_of_a_link(verifier):
+    """The exact figures of a move from the surface up are the same with and without the
+    FCL proof (the proven poses measure 0 either way)."""
+    from camkit.motion.linear import interpolate_tip_axis, pose_matrices
+
+    a, b = np.array([1.0, 1.0, -0.0002]), np.array([1.0, 1.3, 1.5])
+    up = np.array([0.0, 0.1, 1.0])
+
+    def pose_at(s):
+        return pose_matrices(*interpolate_tip_axis(a, up, b, up, s))
+
+    s = np.linspace(0, 1, 40)
+    x1, c1, _ = verifier.check_poses(pose_at, s)
+    x2, c2, _ = verifier.check_poses(pose_at, s, prove_clear=True)
+    np.testing.assert_array_equal(x1, x2)
+    np.testing.assert_allclose(c1.gouge, c2.gouge, atol=0)
+    np.testing.assert_allclose(c1.collision, c2.collision, atol=0)
+    assert c1.gouge.max() > 0          # the start is in the material, and that is seen
