@@ -41,12 +41,14 @@ def linear_path(tol, rules, smooth):
     verifier = build_verifier(s, FlatEndCutter(0.3, 3.0), Limits(deviation=tol, gouge=tol / 10))
     curve = PassCurve(s, "v", 0.3, verifier.side)
     settings = PassSettings(0.05, rules, max_iterations=MAX_ROUNDS, smooth=smooth)
-    seen = []
+    rounds = []
     try:
         res = plan_pass(curve, verifier.for_pass(curve), settings, LinearInterpolation(),
-                        progress=seen.append)
-    except InfeasibleError:
-        return -int(seen[-1].split(": ")[1].split()[0])
+                        progress=rounds.append)
+    except InfeasibleError as e:
+        if not rounds or "did not converge" not in str(e):
+            raise
+        return -int(rounds[-1].split(": ")[1].split()[0])  # "... round k: N CLs, ..."
     return len(res.cls)
 
 

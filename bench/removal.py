@@ -54,8 +54,8 @@ def _child(n: int, coarsen: float | None, cache: Path):
     import numpy as np
 
     import camkit
-    from camkit.removal._mesh import to_trimesh
     from camkit.removal.compare import deviation_map
+    from camkit.removal.mesh import to_trimesh
     from camkit.removal.simulate import machine
     from camkit.removal.stock import offset_stock
     from camkit.toolpath.frames import tool_side_sign

@@ -99,3 +99,25 @@ def test_proving_clear_changes_no_figure_of_a_link(verifier):
     np.testing.assert_allclose(c1.gouge, c2.gouge, atol=0)
     np.testing.assert_allclose(c1.collision, c2.collision, atol=0)
     assert c1.gouge.max() > 0          # the start is in the material, and that is seen
+
+
+def test_confirm_adds_the_goto_samples_and_the_face(verifier):
+    """confirm() merges the poses at the GOTO parameters (and their midpoints) into the
+    check and lowers the material left where the whole face passes lower; on a plane
+    with the rim at height z both measure z."""
+    from camkit.motion.linear import machine_samples
+
+    z = 0.002
+    motion, curve, w = straight_motion(verifier, z)
+    check = verifier.verify_motion(motion, curve, w, 8)
+    conf = verifier.confirm(motion, curve, check, 1e-4)
+    gotos = machine_samples(motion, R, 1e-4)
+    assert len(conf.x) >= len(check.x) + 2 * len(gotos) - 1
+    assert np.isin(gotos, conf.x).all() and np.all(np.diff(conf.x) >= 0)
+    assert conf.ok and conf.max_gouge == 0.0
+    assert conf.max_deviation == pytest.approx(z, abs=1e-9)
+    assert np.all(conf.fit_h <= check.fit_h + 1e-15)
+    # a lowered motion fails its confirmation the same way its check fails
+    low, curve, w = straight_motion(verifier, -0.003)
+    bad = verifier.verify_motion(low, curve, w, 8)
+    assert not verifier.confirm(low, curve, bad, 1e-4).ok

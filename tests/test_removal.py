@@ -22,8 +22,8 @@ def paper_run():
 
 @pytest.fixture(scope="module")
 def clean_sim(paper_run):
-    from camkit.removal._mesh import to_trimesh
     from camkit.removal.compare import deviation_map
+    from camkit.removal.mesh import to_trimesh
     from camkit.removal.simulate import machine
     from camkit.removal.stock import offset_stock
     from camkit.toolpath.frames import tool_side_sign
@@ -46,7 +46,6 @@ def _cube_tm(size=1.0):
     return trimesh.creation.box(extents=(size, size, size))
 
 
-@pytest.mark.slow
 def test_stl_stock_accepts_closed_mesh(tmp_path):
     from camkit.removal.stock import stl_stock
 
@@ -56,7 +55,6 @@ def test_stl_stock_accepts_closed_mesh(tmp_path):
     assert man.volume() == pytest.approx(8.0, rel=1e-6)
 
 
-@pytest.mark.slow
 def test_stl_stock_merges_a_soup(tmp_path):
     import trimesh
 
@@ -72,7 +70,6 @@ def test_stl_stock_merges_a_soup(tmp_path):
     assert not man.is_empty() and man.volume() == pytest.approx(1.0, rel=1e-6)
 
 
-@pytest.mark.slow
 def test_stl_stock_refuses_open_mesh(tmp_path):
     import trimesh
 
@@ -86,7 +83,6 @@ def test_stl_stock_refuses_open_mesh(tmp_path):
         stl_stock(path)
 
 
-@pytest.mark.slow
 def test_stl_stock_refuses_garbage_and_missing(tmp_path):
     from camkit.removal.stock import stl_stock
 
@@ -199,8 +195,8 @@ TILE_AGREEMENT = 1e-7
 @pytest.mark.slow
 def test_tiles_give_the_same_machined_stock(paper_run, clean_sim):
     """2 x 2 tiles (overlapping, glued by one union) == one tile, seams included."""
-    from camkit.removal._mesh import to_trimesh
     from camkit.removal.compare import deviation_map
+    from camkit.removal.mesh import to_trimesh
     from camkit.removal.simulate import machine
     from camkit.removal.stock import offset_stock
     from camkit.toolpath.frames import tool_side_sign

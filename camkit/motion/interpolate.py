@@ -62,7 +62,7 @@ def pose_knots(dq, characteristic_length):
     return np.concatenate([[0.0], np.cumsum(step)])
 
 
-def interpolate_poses(dq, knots, end_condition="bessel"):
+def interpolate_poses(dq, knots, end_condition=options.OPERATION_DEFAULTS["end_condition"]):
     """The C2 piecewise cubic rational motion through the given poses.
 
     Parameters

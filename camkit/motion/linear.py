@@ -25,9 +25,6 @@ __all__ = ["machine_samples", "interpolate_tip_axis", "pose_matrices", "axis_fra
 PROBES = np.array([0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875])
 #: At most ``2^MAX_LEVEL`` pieces per motion segment.
 MAX_LEVEL = 12
-#: :func:`axis_frames` builds on the world ``x`` axis unless the tool axis's ``|x|``
-#: component reaches this, then on ``y``.
-AXIS_FRAME_SWITCH = 0.9
 #: Below this ``sin(angle)`` between two axes, slerp falls back to lerp (the axes are
 #: parallel to working precision; the weights ``sin(s a) / sin(a)`` tend to ``s``).
 SLERP_SMALL_SIN = 1e-12
@@ -105,11 +102,9 @@ def machine_samples(motion, radius, tolerance):
 def axis_frames(axes):
     """Two unit vectors completing each tool axis to a right-handed frame.
 
-    The cutter is symmetric about its axis, so the rotation about it is arbitrary. The
-    frame's ``x`` is ``z x e_x`` normalised, or ``z x e_y`` where the axis is within
-    ``acos(AXIS_FRAME_SWITCH)`` of the world ``x`` axis, and ``y = z x x``: the choice
-    is continuous along a pass unless its axis crosses that cone (a near-vertical tool
-    never does).
+    The cutter is symmetric about its axis, so the rotation about it is arbitrary; the
+    frame's ``x`` is the component of whichever world axis is least parallel to the
+    tool axis, made orthogonal to it, and ``y = z x x``.
 
     Parameters
     ----------
@@ -125,9 +120,8 @@ def axis_frames(axes):
 
 
 def _frame_of_unit(z):
-    ref = np.where(np.abs(z[..., :1]) < AXIS_FRAME_SWITCH, np.array([1.0, 0.0, 0.0]),
-                   np.array([0.0, 1.0, 0.0]))
-    x = _unit(np.cross(z, ref))
+    ref = np.eye(3)[np.argmin(np.abs(z), axis=-1)]
+    x = _unit(ref - np.sum(ref * z, axis=-1, keepdims=True) * z)
     return x, np.cross(z, x)
 
 

@@ -49,7 +49,7 @@ import numpy as np
 
 from camkit.motion.linear import axis_frames, interpolate_tip_axis
 from camkit.progress import Progress
-from camkit.removal._mesh import check_manifold, manifold_arrays, to_manifold, to_trimesh
+from camkit.removal.mesh import check_manifold, manifold_arrays, to_manifold, to_trimesh
 
 if TYPE_CHECKING:  # loaded only when a stock is cut (see camkit.removal)
     import manifold3d

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from camkit.errors import InputError
-from camkit.removal._mesh import check_manifold, to_manifold
+from camkit.removal.mesh import check_manifold, to_manifold
 
 __all__ = ["box_stock", "offset_stock", "stl_stock", "surface_samples", "STOCK_GRID"]
 

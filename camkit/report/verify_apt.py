@@ -19,8 +19,8 @@ from camkit.io.atomic import atomic_output_dir, atomic_write_text
 from camkit.io.surface_file import load_surface
 from camkit.options import OPERATION_DEFAULTS, comparison_band
 from camkit.post.apt import read_apt
-from camkit.removal._mesh import to_trimesh
 from camkit.removal.compare import DEFAULT_GRID, deviation_map
+from camkit.removal.mesh import to_trimesh
 from camkit.removal.simulate import machine
 from camkit.removal.stock import box_stock, offset_stock, stl_stock
 from camkit.report.html import write_report

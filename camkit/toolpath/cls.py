@@ -41,8 +41,16 @@ class PassCLs:
         """CLs at running parameters ``w`` of ``curve`` with the given postures and poses."""
         w = np.atleast_1d(np.asarray(w, dtype=float))
         origin, _ = local_frames(curve, w)
-        return cls(w, curve.uv(w), origin, np.asarray(lead, dtype=float),
-                   np.asarray(tilt, dtype=float), np.asarray(poses, dtype=float))
+        lead = np.broadcast_to(np.asarray(lead, dtype=float), w.shape).copy()
+        tilt = np.broadcast_to(np.asarray(tilt, dtype=float), w.shape).copy()
+        poses = np.asarray(poses, dtype=float).reshape(len(w), 8)
+        return cls(w, curve.uv(w), origin, lead, tilt, poses)
+
+    def on(self, curve: PassCurve) -> PassCLs:
+        """The same CLs with CC points and parameters evaluated again on ``curve`` in one
+        batch (batched surface evaluation can differ from that of its parts in the last
+        bit; a pass's outputs are evaluated once, on its final CLs)."""
+        return PassCLs.at(curve, self.w, self.lead, self.tilt, self.poses)
 
     def __len__(self) -> int:
         return len(self.w)

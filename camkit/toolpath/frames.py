@@ -39,7 +39,7 @@ TOOL_SIDES = options.TOOL_SIDES
 AUTO_SIDE_GRID = 21
 
 
-def tool_side_sign(surface, tool_side="auto"):
+def tool_side_sign(surface, tool_side=options.OPERATION_DEFAULTS["tool_side"]):
     """``+1`` if the tool is on the side of ``Su x Sv``, ``-1`` if on the other side.
 
     ``auto``: the side the normals face when turned toward ``+Z`` on average

@@ -49,7 +49,7 @@ class OrientationRules:
     max_tilt: float
     lead_step: float
     tilt_step: float
-    mode: str = "search"
+    mode: str = options.OPERATION_DEFAULTS["orientation"]
 
     @classmethod
     def from_operation(cls, op):

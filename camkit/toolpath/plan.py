@@ -230,7 +230,7 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         cls = cls.insert(_supplementary_cls(curve, cls, new_w, verifier, accept, rules))
         if settings.smooth:
             cls = _smooth(curve, cls, verifier, accept)
-    return PassResult(curve.direction, float(curve.at), cls.aligned(), path, check,
+    return PassResult(curve.direction, float(curve.at), cls.on(curve).aligned(), path, check,
                       tuple(rounds), tuple(history), initial_w, g0, c0)
 
 

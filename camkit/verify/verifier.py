@@ -28,6 +28,7 @@ from camkit.geometry import dualquat as dqm
 from camkit.geometry.surface import Surface
 from camkit.motion.linear import machine_samples
 from camkit.motion.rational_motion import RationalMotion
+from camkit.options import OPERATION_DEFAULTS
 from camkit.toolpath.frames import PassCurve, cutter_poses, local_frames, tool_side_sign
 from camkit.verify import motion_check as mc
 from camkit.verify.distance import SurfaceDistance
@@ -169,7 +170,7 @@ class Verifier:
 
 
 def build_verifier(surface: Surface, cutter: FlatEndCutter, limits: Limits,
-                   tool_side: str = "auto") -> Verifier:
+                   tool_side: str = OPERATION_DEFAULTS["tool_side"]) -> Verifier:
     """The verifier of a surface, a cutter and limits: tessellate, build the FCL scene at
     the density ``limits.gouge`` needs, and the exact checker with rim samples fine
     enough for it.
