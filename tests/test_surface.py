@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from scipy.interpolate import BSpline
 
+from camkit.geometry.differential import is_degenerate
 from camkit.geometry.surface import Surface
 from camkit.io.surface_file import load_model, load_surface
 
@@ -483,3 +484,101 @@ def test_project_matches_dense_grid_and_minimize(paper, which):
         assert pr.distance[k] <= ref + 1e-12
         assert abs(pr.distance[k] - ref) < 1e-9
         np.testing.assert_allclose(pr.uv[k], res.x, atol=1e-5)
+
+
+# --- tessellation of a region, in blocks -----------------------------------------------
+@pytest.mark.parametrize("which", ["paper", "sphere"])
+def test_tessellation_region(paper, which):
+    s = paper if which == "paper" else sphere()[0]
+    # the sphere's region straddles its knots u = 0.5 and v = 0.25, 0.5
+    region = ((0.2, 0.45), (0.1, 0.9)) if which == "paper" else ((0.3, 0.7), (0.2, 0.6))
+    tol = 1e-3
+    t = s.tessellate(tol, region=region)
+    (a0, a1), (b0, b1) = region
+    assert 0 < t.chordal_error <= tol
+    # uv inside the region, its edges are grid lines
+    assert t.uv[:, 0].min() == a0 and t.uv[:, 0].max() == a1
+    assert t.uv[:, 1].min() == b0 and t.uv[:, 1].max() == b1
+    # vertices on the surface
+    np.testing.assert_allclose(t.vertices, s.evaluate(t.uv[:, 0], t.uv[:, 1]), atol=1e-12)
+    # measured chordal error (independent projection of points on the faces)
+    assert _true_mesh_error(s, t, np.random.default_rng(40)) <= t.chordal_error
+    # finer than the whole-domain mesh's share of the region would be: the same bound
+    whole = s.tessellate(tol)
+    assert len(t.vertices) < len(whole.vertices)
+
+
+@pytest.mark.parametrize("which", ["paper", "sphere", "teapot"])
+def test_tessellation_region_whole_domain_and_blocks_identical(paper, teapot, which,
+                                                               monkeypatch):
+    from camkit.geometry import tessellate as tess_mod
+
+    s = {"paper": paper, "sphere": sphere()[0], "teapot": teapot[5]}[which]
+    ref = s.tessellate(1e-3)
+    same = [s.tessellate(1e-3, region=s.domain)]
+    # blocks of a few cell rows / faces give the result of the whole grid at once
+    monkeypatch.setattr(tess_mod, "TESS_BLOCK_POINTS", 300)
+    monkeypatch.setattr(tess_mod, "TESS_BLOCK_FACES", 97)
+    same.append(s.tessellate(1e-3))
+    for t in same:
+        assert t.chordal_error == ref.chordal_error
+        for k in ("vertices", "faces", "uv"):
+            np.testing.assert_array_equal(getattr(t, k), getattr(ref, k))
+
+
+def test_tessellation_region_rejects_bad_regions(paper):
+    for region in (((0.5, 0.4), (0, 1)), ((-0.1, 0.5), (0, 1)), ((0, 1), (0.2, 1.2)),
+                   ((0, 1), (0.3, 0.3)), ((0, np.nan), (0, 1)), (0.1, 0.2)):
+        with pytest.raises(ValueError):
+            paper.tessellate(1e-3, region=region)
+
+
+# --- projection: batch independence, reused evaluations, normals ------------------------
+def test_projection_batch_order_independent_when_a_point_stops_early(paper):
+    """Regression: a point that stops on a tiny step (A, on the surface at its seed) used
+    to leave its gradient, frozen and Hessian-fallback flags in the arrays of the
+    remaining points, so the noise acceptance of the point after it (B, seeded 1e-10 off
+    its minimum: its full step is judged within the rounding noise of f) read A's."""
+    rng = np.random.default_rng(30)
+    uv = rng.uniform(0.1, 0.9, (40, 2))
+    P = paper.evaluate(uv[:, 0], uv[:, 1]) + 0.2 * paper.normal(uv[:, 0], uv[:, 1])
+    seed_b = paper.project(P, uv_seed=uv).uv + 1e-10
+    ua = np.array([[0.5, 0.5]])
+    pa = paper.evaluate(0.5, 0.5)[None]
+    for k in range(len(P)):
+        ab = paper.project(np.r_[pa, P[k:k + 1]], uv_seed=np.r_[ua, seed_b[k:k + 1]])
+        ba = paper.project(np.r_[P[k:k + 1], pa], uv_seed=np.r_[seed_b[k:k + 1], ua])
+        np.testing.assert_array_equal(ab.uv[1], ba.uv[0])
+        np.testing.assert_array_equal(ab.uv[0], ua[0])
+        # B converged: the gradient (r.Su, r.Sv) vanishes to rounding
+        d = paper.derivatives(ab.uv[1, 0], ab.uv[1, 1])
+        r = d.point - P[k]
+        scale = np.linalg.norm(r) * np.hypot(np.linalg.norm(d.su), np.linalg.norm(d.sv))
+        assert np.hypot(r @ d.su, r @ d.sv) <= 1e-12 * scale
+
+
+def test_projection_points_and_normals_match_evaluation(paper, teapot):
+    rng = np.random.default_rng(41)
+    for s in (paper, teapot[0], teapot[28]):           # teapot[28]: a patch with a pole
+        uv = rng.random((3000, 2))
+        P = s.evaluate(uv[:, 0], uv[:, 1]) + rng.uniform(-0.3, 0.3, (3000, 1)) * \
+            s.normal(uv[:, 0], uv[:, 1]) + rng.normal(0, 0.05, (3000, 3))
+        # corners, and on and above the pole u = 0 of teapot[28] (its limit normal)
+        ue, ve = np.array([0.0, 0.0, 0.3, 1.0]), np.array([0.0, 0.6, 0.0, 1.0])
+        P = np.r_[P, s.evaluate(ue, ve), s.evaluate(ue, ve) + 0.1 * s.normal(ue, ve)]
+        pr = s.project(P)
+        pn = s.project(P, normals=True)
+        assert pr.normal is None
+        np.testing.assert_array_equal(pn.uv, pr.uv)
+        np.testing.assert_array_equal(pn.point, pr.point)
+        # the point of the last Newton evaluation where it is at the final parameters
+        np.testing.assert_allclose(pr.point, s.evaluate(pr.uv[:, 0], pr.uv[:, 1]),
+                                   rtol=0, atol=1e-14 * s._coord_scale)
+        np.testing.assert_allclose(pr.distance, np.linalg.norm(pr.point - P, axis=1),
+                                   rtol=0, atol=0)
+        # Su x Sv of the last evaluation, limit normals at degenerate points
+        np.testing.assert_allclose(pn.normal, s.normal(pn.uv[:, 0], pn.uv[:, 1]),
+                                   rtol=0, atol=1e-15)
+        if s is teapot[28]:
+            d = s.derivatives(pn.uv[:, 0], pn.uv[:, 1])
+            assert is_degenerate(d.su, d.sv, np.cross(d.su, d.sv), s._scale).sum() >= 2

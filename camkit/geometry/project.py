@@ -15,6 +15,12 @@ once:
 4. **Line search**: a step that increases ``f`` beyond its rounding level is halved (at
    most :data:`PROJ_LINE_SEARCH_HALVINGS` times); a point stops when its step is below
    :data:`PROJ_STEP_TOL` of the domain or no step decreases ``f``.
+
+Every point iterates independently of the others in its batch: the active points are
+tracked by index sets, and every per-point array of an iteration (derivatives, gradient,
+frozen-parameter and Hessian-fallback flags) is selected with the same index set, so a
+point's iteration does not depend on which other points are projected with it (beyond
+last-bit differences that BLAS kernels may give for batches of different sizes).
 """
 from __future__ import annotations
 
@@ -23,7 +29,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from camkit.geometry.vectors import dot
+from camkit.geometry.differential import is_degenerate
+from camkit.geometry.differential import normal as limit_normal
+from camkit.geometry.vectors import dot, unit
 
 if TYPE_CHECKING:
     from camkit.geometry.surface import Surface
@@ -72,6 +80,11 @@ PROJ_F_REL_TOL = 1e-15
 PROJ_GRADIENT_DECREASE = 0.5
 
 
+#: Rows of the stacked derivative arrays ``(6, m, 3)`` of
+#: :meth:`~camkit.geometry.surface.Surface._scattered_array` (order 2).
+_PT, _SU, _SV, _SUU, _SUV, _SVV = range(6)
+
+
 @dataclass(frozen=True, eq=False)
 class Projection:
     """Closest points.
@@ -84,14 +97,19 @@ class Projection:
         The closest points ``S(uv)`` (length units).
     distance : ndarray (n,)
         ``|S(uv) - P| >= 0`` (length units).
+    normal : ndarray (n, 3) or None
+        Unit (limit) normals at ``uv``, the values of
+        :meth:`~camkit.geometry.surface.Surface.normal` there; only when asked for with
+        ``normals=True`` (else None).
     """
 
     uv: np.ndarray
     point: np.ndarray
     distance: np.ndarray
+    normal: np.ndarray | None = None
 
 
-def project(surface: Surface, points, uv_seed=None) -> Projection:
+def project(surface: Surface, points, uv_seed=None, normals: bool = False) -> Projection:
     """Closest points on the surface (within the parameter domain); see the module notes.
 
     Parameters
@@ -101,10 +119,22 @@ def project(surface: Surface, points, uv_seed=None) -> Projection:
         Length units; a single point ``(3,)`` is treated as ``(1, 3)``.
     uv_seed : array_like (n, 2), optional
         Starting parameters; default: :func:`seed_parameters`.
+    normals : bool
+        Also return the unit (limit) normals at the closest points
+        (:attr:`Projection.normal`). ``Su x Sv`` of the last Newton evaluation is reused
+        where it was made at the final parameters; degenerate points get the limit
+        normal of :func:`camkit.geometry.differential.normal`.
 
     Returns
     -------
     Projection
+
+    Notes
+    -----
+    The closest point ``S(uv)`` (and, with ``normals``, ``Su``, ``Sv``) is taken from the
+    last Newton evaluation where that was made at the final parameters; only the other
+    points (most stop on a step below :data:`PROJ_CONVERGED_STEP`, which is taken without
+    an evaluation) are evaluated again, with order 0 (order 1 with ``normals``).
     """
     P = np.atleast_2d(np.asarray(points, dtype=np.float64))
     (u0, u1), (v0, v1) = surface.domain
@@ -115,10 +145,30 @@ def project(surface: Surface, points, uv_seed=None) -> Projection:
     lo = np.array([u0, v0])
     hi = np.array([u1, v1])
     uv = np.clip(uv, lo, hi)
-    _newton(surface, P, uv, lo, hi)
-    pt = surface._scattered(uv[:, 0], uv[:, 1], 0).point
+    nfields = 3 if normals else 1
+    final, have = _newton(surface, P, uv, lo, hi, nfields)
+    miss = np.flatnonzero(~have)
+    if miss.size == uv.shape[0]:
+        final = surface._scattered_array(uv[:, 0], uv[:, 1], nfields // 2)
+    elif miss.size:
+        final[:, miss] = surface._scattered_array(uv[miss, 0], uv[miss, 1], nfields // 2)
+    pt = final[_PT]
     dist = np.linalg.norm(pt - P, axis=-1)
-    return Projection(uv=uv, point=pt, distance=dist)
+    nrm = _unit_normals(surface, uv, final[_SU], final[_SV]) if normals else None
+    return Projection(uv=uv, point=pt, distance=dist, normal=nrm)
+
+
+def _unit_normals(surface: Surface, uv: np.ndarray, su: np.ndarray,
+                  sv: np.ndarray) -> np.ndarray:
+    """``unit(Su x Sv)`` ``(n, 3)`` from the partials at ``uv``; at degenerate points
+    (:func:`~camkit.geometry.differential.is_degenerate`) the limit normal of
+    :func:`~camkit.geometry.differential.normal`. Equals ``surface.normal(uv)``."""
+    cross = np.cross(su, sv)
+    nrm = unit(cross)
+    bad = np.flatnonzero(is_degenerate(su, sv, cross, surface._scale))
+    if bad.size:
+        nrm[bad] = limit_normal(surface, uv[bad, 0], uv[bad, 1])
+    return nrm
 
 
 def seed_parameters(surface: Surface, P: np.ndarray) -> np.ndarray:
@@ -140,83 +190,128 @@ def seed_parameters(surface: Surface, P: np.ndarray) -> np.ndarray:
     return np.stack([su[k // len(sv)], sv[k % len(sv)]], axis=1)
 
 
-def _derivatives(surface: Surface, x: np.ndarray) -> dict[str, np.ndarray]:
-    """Order-2 derivatives at parameters ``x (m, 2)`` as a dict of ``(m, 3)`` arrays."""
-    return surface._scattered(x[:, 0], x[:, 1], 2).as_dict()
+def _derivatives(surface: Surface, x: np.ndarray) -> np.ndarray:
+    """Order-2 derivatives at parameters ``x (m, 2)``, stacked ``(6, m, 3)`` (rows
+    ``_PT, _SU, _SV, _SUU, _SUV, _SVV``)."""
+    return surface._scattered_array(x[:, 0], x[:, 1], 2)
 
 
 def _objective(surface: Surface, x: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """``f = |S(x) - Q|^2 / 2`` (length^2), ``(m,)``, from order-0 evaluations."""
-    s = surface._scattered(x[:, 0], x[:, 1], 0).point - Q
+    s = surface._scattered_array(x[:, 0], x[:, 1], 0)[_PT] - Q
     return 0.5 * dot(s, s)
 
 
+def _relative_move(new: np.ndarray, x: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """``max_i |new_i - x_i| / width_i`` per point, ``(m,)``."""
+    a = np.abs(new - x)
+    a /= width
+    return np.maximum(a[:, 0], a[:, 1])
+
+
 def _newton(surface: Surface, P: np.ndarray, uv: np.ndarray, lo: np.ndarray,
-            hi: np.ndarray) -> None:
+            hi: np.ndarray, nfields: int) -> tuple[np.ndarray, np.ndarray]:
     """Refine the parameters ``uv (n, 2)`` of the closest points to ``P (n, 3)`` in place.
 
-    Active points are tracked by their indices ``idx``, parameters ``x`` and order-2
-    derivatives ``d``. The order-2 evaluation at the full Newton step is also the
-    line-search test; it is reused as the next iteration's derivatives for every point
-    that accepts the full step, so an iteration costs one order-2 evaluation plus order-0
-    evaluations for the (few) points that backtrack.
+    Active points are tracked by their indices ``idx``, parameters ``x`` and stacked
+    order-2 derivatives ``D`` ``(6, m, 3)``. The order-2 evaluation at the full Newton
+    step is also the line-search test; it is reused as the next iteration's derivatives
+    for every point that accepts the full step, so an iteration costs one order-2
+    evaluation plus order-0 evaluations for the (few) points that backtrack. Points
+    leave the active set by index sets; while none leave, nothing is copied.
+
+    Returns
+    -------
+    final : ndarray (nfields, n, 3)
+        The first ``nfields`` rows (point; su, sv) of the last evaluation at the final
+        parameters, where ``have``.
+    have : ndarray (n,) of bool
+        Points whose last evaluation was made at their final parameters (stopped on a
+        step that was not taken or was taken in full, or still active at
+        :data:`PROJ_MAX_ITER`); the others must be evaluated again.
     """
+    n = P.shape[0]
     width = hi - lo
     lim = PROJ_MAX_STEP * width
-    idx = np.arange(P.shape[0])
+    final = np.empty((nfields, n, 3))
+    have = np.zeros(n, bool)
+    idx = np.arange(n)
     x = uv.copy()
-    d = _derivatives(surface, x)
+    Q = P
+    D = _derivatives(surface, x)
     for _ in range(PROJ_MAX_ITER):
         if idx.size == 0:
             break
-        Q = P[idx]
-        r = d["point"] - Q
-        step, grad, frozen, notpd = _newton_step(d, r, x, lo, hi, lim)
+        r = D[_PT] - Q
+        step, grad, frozen, notpd = _newton_step(D, r, x, lo, hi, lim)
         new = np.clip(x + step, lo, hi)
         # converged: the (Newton) step is at the rounding level -> take it and stop
         # (the line search would only compare rounding noise of f)
-        tiny = (np.abs(new - x) / width).max(axis=1) <= PROJ_CONVERGED_STEP
+        tiny = _relative_move(new, x, width) <= PROJ_CONVERGED_STEP
+        rows = None                      # rows of D of the remaining points (None: all)
         if tiny.any():
             uv[idx[tiny]] = new[tiny]
-            go = ~tiny
-            # NOTE: grad, frozen and notpd keep their unfiltered rows, so below they are
-            # indexed with positions among the remaining points (kept as it was: a pure
-            # refactor must not change results).
-            idx, x, new, step, r, Q = idx[go], x[go], new[go], step[go], r[go], Q[go]
+            go = np.flatnonzero(~tiny)
+            idx = idx[go]
             if idx.size == 0:
                 break
+            x, new, step, r, Q, notpd = x[go], new[go], step[go], r[go], Q[go], notpd[go]
+            grad = (grad[0][go], grad[1][go])
+            frozen = (frozen[0][go], frozen[1][go])
+            rows = go
         f0 = 0.5 * dot(r, r)
-        dn = _derivatives(surface, new)
-        rn = dn["point"] - Q
+        Dn = _derivatives(surface, new)
+        rn = Dn[_PT] - Q
         f1 = 0.5 * dot(rn, rn)
-        _accept_within_noise(surface, f0, f1, grad, step, frozen, notpd, Q, rn, dn)
+        _accept_within_noise(surface, f0, f1, grad, step, frozen, notpd, Q, rn, Dn)
         back = _backtrack(surface, x, step, new, f0, f1, Q, lo, hi)
         worse = f1 > f0
-        new[worse] = x[worse]
-        moved = (np.abs(new - x) / width).max(axis=1)
+        if worse.any():
+            new[worse] = x[worse]
+        moved = _relative_move(new, x, width)
         uv[idx] = new
-        keep = ~((moved <= PROJ_STEP_TOL) | worse)
-        idx, x = idx[keep], new[keep]
-        d = {k: v[keep] for k, v in dn.items()}
-        if back is not None:
+        stop = (moved <= PROJ_STEP_TOL) | worse
+        if not stop.any():
+            x, D = new, Dn
+            redo = back
+        else:
+            # the last evaluation of a stopping point is at its final parameters unless
+            # it backtracked: D for a step not taken, Dn for a full step
+            at_x = np.flatnonzero(worse)
+            final[:, idx[at_x]] = D[:nfields, at_x if rows is None else rows[at_x]]
+            have[idx[at_x]] = True
+            full = stop & ~worse
+            if back is not None:
+                full[back] = False
+            at_new = np.flatnonzero(full)
+            final[:, idx[at_new]] = Dn[:nfields, at_new]
+            have[idx[at_new]] = True
+            keep = np.flatnonzero(~stop)
+            idx, x, Q, D = idx[keep], new[keep], Q[keep], Dn[:, keep]
+            redo = None
+            if back is not None:
+                # positions among the kept points of those that backtracked
+                was_back = np.zeros(stop.size, bool)
+                was_back[back] = True
+                redo = np.flatnonzero(was_back[keep])
+        if redo is not None and redo.size:
             # accepted after backtracking: derivatives at the accepted point
-            redo = np.zeros(worse.size, bool)
-            redo[back] = True
-            redo = np.nonzero(redo[keep])[0]
-            if redo.size:
-                dr = _derivatives(surface, x[redo])
-                for k, val in dr.items():
-                    d[k][redo] = val
+            D[:, redo] = _derivatives(surface, x[redo])
+    if idx.size:
+        # still active after PROJ_MAX_ITER: D is at the final parameters
+        final[:, idx] = D[:nfields]
+        have[idx] = True
+    return final, have
 
 
-def _newton_step(d: dict[str, np.ndarray], r: np.ndarray, x: np.ndarray, lo: np.ndarray,
+def _newton_step(D: np.ndarray, r: np.ndarray, x: np.ndarray, lo: np.ndarray,
                  hi: np.ndarray, lim: np.ndarray):
     """Newton step on ``f = |r|^2 / 2`` with the active-set clamp and the step limit.
 
     Parameters
     ----------
-    d : dict of ndarray (m, 3)
-        Order-2 derivatives at ``x``.
+    D : ndarray (6, m, 3)
+        Stacked order-2 derivatives at ``x``.
     r : ndarray (m, 3)
         ``S(x) - P``.
     x : ndarray (m, 2)
@@ -238,12 +333,12 @@ def _newton_step(d: dict[str, np.ndarray], r: np.ndarray, x: np.ndarray, lo: np.
     notpd : ndarray (m,) of bool
         Where the exact Hessian was replaced by damped Gauss-Newton.
     """
-    su, sv = d["su"], d["sv"]
+    su, sv = D[_SU], D[_SV]
     g0, g1 = dot(r, su), dot(r, sv)
     gn_uu, gn_uv, gn_vv = dot(su, su), dot(su, sv), dot(sv, sv)
-    huu = gn_uu + dot(r, d["suu"])
-    huv = gn_uv + dot(r, d["suv"])
-    hvv = gn_vv + dot(r, d["svv"])
+    huu = gn_uu + dot(r, D[_SUU])
+    huv = gn_uv + dot(r, D[_SUV])
+    hvv = gn_vv + dot(r, D[_SVV])
     det = huu * hvv - huv * huv
     notpd = (huu <= 0) | (det <= PROJ_PD_REL_TOL * (huu * hvv + huv * huv))
     if notpd.any():
@@ -275,15 +370,16 @@ def _newton_step(d: dict[str, np.ndarray], r: np.ndarray, x: np.ndarray, lo: np.
 
 def _accept_within_noise(surface: Surface, f0: np.ndarray, f1: np.ndarray, grad, step,
                          frozen, notpd, Q: np.ndarray, rn: np.ndarray,
-                         dn: dict[str, np.ndarray]) -> None:
+                         Dn: np.ndarray) -> None:
     """Accept full steps that look worse only by rounding noise (sets ``f1 = f0`` there).
 
     Near the minimum the decrease of f predicted by the quadratic model, ``-g.step/2``
     (Newton or reduced Newton), is below the rounding level of f
     (``PROJ_F_NOISE |r| (|coords| + |P|)``): f cannot tell better from worse there. Such a
     full Newton step is accepted if the free gradient norm at least shrinks by
-    :data:`PROJ_GRADIENT_DECREASE` (measured with the order-2 evaluation ``dn`` at the new
-    point that is there anyway); otherwise it is left to :func:`_backtrack`.
+    :data:`PROJ_GRADIENT_DECREASE` (measured with the stacked order-2 evaluation ``Dn``
+    ``(6, m, 3)`` at the new point that is there anyway); otherwise it is left to
+    :func:`_backtrack`.
 
     ``f1`` is modified in place; ``grad``, ``frozen`` and ``notpd`` are as returned by
     :func:`_newton_step`.
@@ -300,7 +396,7 @@ def _accept_within_noise(surface: Surface, f0: np.ndarray, f1: np.ndarray, grad,
     mu, mv = ~fz_u[w], ~fz_v[w]
     go_old = np.hypot(g0[w] * mu, g1[w] * mv)
     rnw = rn[w]
-    go_new = np.hypot(dot(rnw, dn["su"][w]) * mu, dot(rnw, dn["sv"][w]) * mv)
+    go_new = np.hypot(dot(rnw, Dn[_SU, w]) * mu, dot(rnw, Dn[_SV, w]) * mv)
     ok = ~notpd[w] & (pred <= noise) & (go_new <= PROJ_GRADIENT_DECREASE * go_old)
     f1[w[ok]] = f0[w[ok]]
 

@@ -207,25 +207,39 @@ class Surface:
     def _scattered(self, u: np.ndarray, v: np.ndarray, order: int) -> SurfaceDerivatives:
         """Flat (m,) parameters -> derivatives (m, 3) up to ``order`` (0, 1 or 2).
 
+        The fields are views of one :meth:`_scattered_array` buffer.
+        """
+        out = dict(zip(evaluation.fields_up_to(order), self._scattered_array(u, v, order),
+                       strict=True))
+        return SurfaceDerivatives(**{k: out.get(k) for k in _FIELDS})
+
+    def _scattered_array(self, u: np.ndarray, v: np.ndarray, order: int) -> np.ndarray:
+        """Flat (m,) parameters -> the fields of
+        :func:`~camkit.geometry.evaluation.fields_up_to` ``(order)`` stacked, ``(k, m, 3)``
+        (``k`` = 1, 3 or 6: point, su, sv, suu, suv, svv).
+
         Single-span (Bezier) patches: Bernstein bases of the differenced nets (one GEMM
         per u-derivative order, then a per-point v contraction); otherwise local basis
         (A2.3) + one gather of the local control points. Processed in blocks of
         :data:`SCATTER_CHUNK` points so that the temporaries stay in cache (a loop over
-        blocks, not over points); results are written straight into the outputs.
+        blocks, not over points); results are written straight into the output. One
+        stacked array (rather than one per field) lets a caller such as the projection
+        select points of all fields with a single take.
         """
         u = np.asarray(u, dtype=np.float64)
         v = np.asarray(v, dtype=np.float64)
         m = u.shape[0]
-        out = {k: np.empty((m, 3)) for k in evaluation.fields_up_to(order)}
+        names = evaluation.fields_up_to(order)
+        buf = np.empty((len(names), m, 3))
         block = self._bezier_block if self._bezier_nets is not None else \
             self._scattered_block
         if m <= SCATTER_CHUNK:
-            block(u, v, order, out)
+            block(u, v, order, dict(zip(names, buf, strict=True)))
         else:
             for s in range(0, m, SCATTER_CHUNK):
                 sl = slice(s, s + SCATTER_CHUNK)
-                block(u[sl], v[sl], order, {k: x[sl] for k, x in out.items()})
-        return SurfaceDerivatives(**{k: out.get(k) for k in _FIELDS})
+                block(u[sl], v[sl], order, {k: buf[i, sl] for i, k in enumerate(names)})
+        return buf
 
     def _bezier_block(self, u, v, order, out):
         """Single-span block (:func:`camkit.geometry.evaluation.bezier_block`)."""
@@ -333,12 +347,13 @@ class Surface:
         return differential.principal_curvatures(self, u, v)
 
     # --- tessellation and projection ----------------------------------------------------
-    def tessellate(self, chordal_tolerance: float) -> Tessellation:
-        """Triangle mesh within ``chordal_tolerance`` (length units) of the surface; see
+    def tessellate(self, chordal_tolerance: float, region=None) -> Tessellation:
+        """Triangle mesh within ``chordal_tolerance`` (length units) of the surface, or of
+        the parameter rectangle ``region = ((u0, u1), (v0, v1))`` inside the domain; see
         :func:`camkit.geometry.tessellate.tessellate`."""
-        return tessellation.tessellate(self, chordal_tolerance)
+        return tessellation.tessellate(self, chordal_tolerance, region)
 
-    def project(self, points, uv_seed=None) -> Projection:
-        """Closest points on the surface ``(n, 3)`` -> :class:`Projection`; see
-        :func:`camkit.geometry.project.project`."""
-        return projection.project(self, points, uv_seed)
+    def project(self, points, uv_seed=None, normals: bool = False) -> Projection:
+        """Closest points on the surface ``(n, 3)`` -> :class:`Projection` (with the unit
+        normals there if ``normals``); see :func:`camkit.geometry.project.project`."""
+        return projection.project(self, points, uv_seed, normals)

@@ -16,6 +16,13 @@ The mesh is a tensor grid of parameters refined per knot span until the bound ho
 3. Each quad ``(i,j),(i+1,j),(i+1,j+1),(i,j+1)`` gives two triangles whose vertex order
    is counter-clockwise in (u, v), so face normals follow ``Su x Sv``. Zero-area
    triangles (collapsed edges) are dropped.
+
+A ``region`` ``((u0, u1), (v0, v1))`` inside the domain tessellates only that rectangle:
+its edges and the knots inside it are the span breakpoints, and everything else is the
+same (the bound is still measured per cell). The order-2 evaluation of step 2 and the
+area test of step 3 run in blocks (:data:`TESS_BLOCK_POINTS`, :data:`TESS_BLOCK_FACES`)
+so that the peak memory does not grow with the half-grid; the results are those of one
+evaluation of the whole grid.
 """
 from __future__ import annotations
 
@@ -61,6 +68,13 @@ TESS_MAX_GROWTH = 8
 #: Stand-in for a zero second-derivative maximum in divisions (a straight direction):
 #: positive, far below any real magnitude, still a normal double.
 TESS_DIVISION_FLOOR = 1e-300
+#: The cell errors are evaluated in blocks of whole cell rows (along u) of about this
+#: many half-grid points: the order-2 fields of a block take ``144 bytes`` a point (six
+#: ``(.., 3)`` float64 arrays), about 38 MB here, instead of the whole half-grid's
+#: (2.4 million points, 340 MB, for the paper surface at a 3.75e-5 tolerance).
+TESS_BLOCK_POINTS = 1 << 18
+#: The zero-area test of the triangulation runs on blocks of this many faces.
+TESS_BLOCK_FACES = 1 << 16
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,7 +112,7 @@ class Tessellation:
                                validate=False)
 
 
-def tessellate(surface: Surface, chordal_tolerance: float) -> Tessellation:
+def tessellate(surface: Surface, chordal_tolerance: float, region=None) -> Tessellation:
     """Triangle mesh within ``chordal_tolerance`` of the surface (see the module notes).
 
     Parameters
@@ -106,6 +120,11 @@ def tessellate(surface: Surface, chordal_tolerance: float) -> Tessellation:
     surface : Surface
     chordal_tolerance : float
         Largest allowed distance of the mesh from the surface (length units, > 0).
+    region : ((u0, u1), (v0, v1)), optional
+        Parameter rectangle inside :attr:`Surface.domain` (``u0 < u1``, ``v0 < v1``) to
+        tessellate instead of the whole domain (default ``None``: the whole domain). The
+        vertices' ``uv`` then lie in it and the grid's outer rows and columns are its
+        edges.
 
     Returns
     -------
@@ -116,16 +135,16 @@ def tessellate(surface: Surface, chordal_tolerance: float) -> Tessellation:
     tol = float(chordal_tolerance)
     if not (tol > 0 and np.isfinite(tol)):
         raise ValueError("chordal_tolerance must be a positive finite number")
-    cu, cv = _initial_counts(surface, tol)
+    bu, bv = _breakpoints(surface, region)
+    cu, cv = _initial_counts(surface, tol, bu, bv)
     for _round in range(TESS_MAX_ROUNDS):
-        u, v, span_u, span_v = _grid_params(surface, cu, cv)
-        (Muu, Muv, Mvv), P, P_half = _second_maxima_cells(surface, u, v)
+        u, v, span_u, span_v = _grid_params(bu, bv, cu, cv)
+        (Muu, Muv, Mvv), P, dev = _cell_errors(surface, u, v)
         hu = np.diff(u)[:, None]
         hv = np.diff(v)[None, :]
         tu = Muu * hu * hu + Muv * hu * hv
         tv = Mvv * hv * hv + Muv * hu * hv
         bound = (tu + tv) / 8.0
-        dev = _measured_deviation(surface, u, v, P, P_half)
         cell_err = np.maximum(bound, dev)
         fail = cell_err > tol
         too_big = (len(u) * len(v) * TESS_ROUND_VERTEX_GROWTH > TESS_MAX_VERTICES)
@@ -142,18 +161,44 @@ def tessellate(surface: Surface, chordal_tolerance: float) -> Tessellation:
         f = int(np.clip(np.ceil(factor * TESS_GROWTH_MARGIN), TESS_MIN_GROWTH, TESS_MAX_GROWTH))
         cu = np.where(grow_u, cu * f, cu)
         cv = np.where(grow_v, cv * f, cv)
+    chordal_error = float(cell_err.max())
+    del Muu, Muv, Mvv, dev, tu, tv, bound, cell_err, fail    # before the mesh arrays
     vertices, faces, uv = _triangulate(u, v, P)
-    return Tessellation(vertices=vertices, faces=faces, uv=uv,
-                        chordal_error=float(cell_err.max()))
+    return Tessellation(vertices=vertices, faces=faces, uv=uv, chordal_error=chordal_error)
 
 
-def _initial_counts(surface: Surface, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Cells per knot span, ``(n_spans_u,)`` and ``(n_spans_v,)``, from sampled maxima.
+def _breakpoints(surface: Surface, region) -> tuple[np.ndarray, np.ndarray]:
+    """Span breakpoints ``(bu, bv)`` of the tessellated rectangle.
+
+    The distinct knots of the domain (``region`` None), or the edges of ``region`` and
+    the distinct knots strictly inside it.
+    """
+    bu, bv = surface._spans("u"), surface._spans("v")
+    if region is None:
+        return bu, bv
+    try:
+        (a0, a1), (b0, b1) = ((float(a), float(b)) for a, b in region)
+    except (TypeError, ValueError) as exc:
+        raise ValueError("region must be ((u0, u1), (v0, v1))") from exc
+    out = []
+    for lo, hi, b, name in ((a0, a1, bu, "u"), (b0, b1, bv, "v")):
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise ValueError(f"region: need finite {name}0 < {name}1, got ({lo}, {hi})")
+        if lo < b[0] or hi > b[-1]:
+            raise ValueError(f"region: ({lo}, {hi}) is not inside the {name} domain "
+                             f"({b[0]}, {b[-1]})")
+        out.append(np.concatenate([[lo], b[(b > lo) & (b < hi)], [hi]]))
+    return out[0], out[1]
+
+
+def _initial_counts(surface: Surface, tol: float, bu: np.ndarray,
+                    bv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cells per span of the breakpoints ``bu``, ``bv`` (:func:`_breakpoints`),
+    ``(len(bu) - 1,)`` and ``(len(bv) - 1,)``, from sampled maxima.
 
     Each of the three terms of ``(1/8)(Muu hu^2 + 2 Muv hu hv + Mvv hv^2) <= tol`` gets a
     third of the budget, ``M h^2 <= 8 tol / 3``.
     """
-    bu, bv = surface._spans("u"), surface._spans("v")
     k = TESS_SAMPLES_PER_SPAN
     su = np.concatenate([np.linspace(bu[i], bu[i + 1], k) for i in range(len(bu) - 1)])
     sv = np.concatenate([np.linspace(bv[i], bv[i + 1], k) for i in range(len(bv) - 1)])
@@ -176,17 +221,18 @@ def _initial_counts(surface: Surface, tol: float) -> tuple[np.ndarray, np.ndarra
     return np.maximum(cu.max(axis=1), 1), np.maximum(cv.max(axis=0), 1)
 
 
-def _grid_params(surface: Surface, counts_u: np.ndarray, counts_v: np.ndarray):
-    """Grid parameters with ``counts`` equal cells per knot span.
+def _grid_params(bu: np.ndarray, bv: np.ndarray, counts_u: np.ndarray,
+                 counts_v: np.ndarray):
+    """Grid parameters with ``counts`` equal cells per span of the breakpoints ``bu``,
+    ``bv``.
 
     Returns
     -------
     u : ndarray (sum(counts_u) + 1,)
     v : ndarray (sum(counts_v) + 1,)
     span_u, span_v : ndarray of int
-        The knot span of each cell, ``(sum(counts_u),)`` and ``(sum(counts_v),)``.
+        The span of each cell, ``(sum(counts_u),)`` and ``(sum(counts_v),)``.
     """
-    bu, bv = surface._spans("u"), surface._spans("v")
     u = np.concatenate([np.linspace(bu[i], bu[i + 1], c + 1)[:-1]
                         for i, c in enumerate(counts_u)] + [bu[-1:]])
     v = np.concatenate([np.linspace(bv[i], bv[i + 1], c + 1)[:-1]
@@ -194,6 +240,39 @@ def _grid_params(surface: Surface, counts_u: np.ndarray, counts_v: np.ndarray):
     span_u = np.repeat(np.arange(len(counts_u)), counts_u)   # cell -> span
     span_v = np.repeat(np.arange(len(counts_v)), counts_v)
     return u, v, span_u, span_v
+
+
+def _cell_errors(surface: Surface, u: np.ndarray, v: np.ndarray):
+    """Second-derivative maxima, grid points and measured deviation of every cell,
+    evaluated in blocks of cell rows (:data:`TESS_BLOCK_POINTS` half-grid points each).
+
+    Each block is :func:`_second_maxima_cells` and :func:`_measured_deviation` on its
+    rows ``u[i0:i1 + 1]``; every point and cell value depends only on its own
+    parameters, so the result is that of the whole grid at once.
+
+    Returns
+    -------
+    maxima : tuple of 3 ndarray (m - 1, n - 1)
+        ``Muu, Muv, Mvv`` of :func:`_second_maxima_cells`.
+    points : ndarray (m, n, 3)
+        Surface points of the grid.
+    deviation : ndarray (m - 1, n - 1)
+        :func:`_measured_deviation`.
+    """
+    m, n = len(u), len(v)
+    rows = max(1, TESS_BLOCK_POINTS // ((2 * n - 1) * 2))     # cell rows per block
+    maxima = tuple(np.empty((m - 1, n - 1)) for _ in range(3))
+    P = np.empty((m, n, 3))
+    dev = np.empty((m - 1, n - 1))
+    for i0 in range(0, m - 1, rows):
+        i1 = min(m - 1, i0 + rows)
+        ub = u[i0:i1 + 1]
+        mb, Pb, Phb = _second_maxima_cells(surface, ub, v)
+        for out, x in zip(maxima, mb, strict=True):
+            out[i0:i1] = x
+        P[i0:i1 + 1] = Pb
+        dev[i0:i1] = _measured_deviation(surface, ub, v, Pb, Phb)
+    return maxima, P, dev
 
 
 def _second_maxima_cells(surface: Surface, u: np.ndarray, v: np.ndarray):
@@ -267,15 +346,30 @@ def _triangulate(u: np.ndarray, v: np.ndarray, P: np.ndarray):
     """
     m, n = len(u), len(v)
     verts = P.reshape(-1, 3)
-    uu, vv = np.meshgrid(u, v, indexing="ij")
-    uv = np.stack([uu.ravel(), vv.ravel()], axis=1)
+    uv = np.empty((m, n, 2))
+    uv[..., 0] = u[:, None]
+    uv[..., 1] = v[None, :]
     idx = np.arange(m * n).reshape(m, n)
-    a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
-    c, dd = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
-    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, dd], 1)])
-    tri = verts[faces]
+    # faces (a, b, c) of every cell, then (a, c, d), written in place (no temporaries of
+    # the size of the face list)
+    faces = np.empty((2, m - 1, n - 1, 3), dtype=idx.dtype)
+    faces[:, :, :, 0] = idx[:-1, :-1]
+    faces[0, :, :, 1] = idx[1:, :-1]
+    faces[0, :, :, 2] = faces[1, :, :, 1] = idx[1:, 1:]
+    faces[1, :, :, 2] = idx[:-1, 1:]
+    faces = faces.reshape(-1, 3)
+    del idx
+    keep = np.empty(len(faces), bool)
+    for f0 in range(0, len(faces), TESS_BLOCK_FACES):
+        fb = slice(f0, f0 + TESS_BLOCK_FACES)
+        keep[fb] = _nondegenerate(verts[faces[fb]])
+    return verts, (faces if keep.all() else faces[keep]), uv.reshape(-1, 2)
+
+
+def _nondegenerate(tri: np.ndarray) -> np.ndarray:
+    """Triangles ``(k, 3, 3)`` whose twice area exceeds
+    ``2 TESS_DEGENERATE_AREA_REL * (longest edge)^2``, ``(k,)`` of bool."""
     e = np.stack([tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 1], tri[:, 0] - tri[:, 2]], 1)
     area2 = np.linalg.norm(np.cross(e[:, 0], -e[:, 2]), axis=-1)
     lmax2 = (np.linalg.norm(e, axis=-1) ** 2).max(axis=1)
-    keep = area2 > 2.0 * TESS_DEGENERATE_AREA_REL * np.maximum(lmax2, np.finfo(float).tiny)
-    return verts, faces[keep], uv
+    return area2 > 2.0 * TESS_DEGENERATE_AREA_REL * np.maximum(lmax2, np.finfo(float).tiny)
