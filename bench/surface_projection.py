@@ -99,7 +99,7 @@ def bench_surface(s, impls, rng, repeats):
     print(f"  project + normal  n={n:,}  then Surface.normal: {rate(n, t_sep)}  |  "
           f"normals=True: {rate(n, t_joint)}  (max |d normal| {err:.1e})")
     u, v = rng.random(n), rng.random(n)
-    t = best_time(lambda: s._scattered(u, v, 2), repeats)
+    t = best_time(lambda: s.derivatives(u, v, order=2), repeats)
     print(f"  scatter  n={n:>7,}  order 2: {n / t:12,.0f} pts/s ({1e9 * t / n:6.1f} ns/pt)")
 
 

@@ -78,9 +78,9 @@ class SurfaceDistance:
         """
         p = np.asarray(points, dtype=float).reshape(-1, 3)
         _, k = self._tree.query(p)  # one thread: an interrupt must not leave scipy worker threads running
-        proj = self.surface.project(p, uv_seed=self._seed_uv[k])
+        proj = self.surface.project(p, uv_seed=self._seed_uv[k], normals=True)
         uv = proj.uv
-        normal = self.side * self.surface.normal(uv[:, 0], uv[:, 1])
+        normal = self.side * proj.normal
         offset = p - proj.point
         along = np.sum(offset * normal, axis=1)
         (u0, u1), (v0, v1) = self.surface.domain
