@@ -13,10 +13,18 @@ chordal error ``eps`` of the mesh:
   the mesh encloses the surface; a shank that misses it misses the surface. Fixture and
   holder meshes belong in this BVH too.
 
-Swept segments: the convex hull of the cutter part at two consecutive poses, an
-``fcl.Convex``. For sampling steps at which the rational motion is straight to well
-within the tolerances (camkit samples densely), the hull contains the volume swept
-between the samples, so nothing between samples is missed.
+Swept segments: convex hulls of the cutter part at two consecutive poses, ``fcl.Convex``
+objects. For sampling steps at which the rational motion is straight to well within the
+tolerances (camkit samples densely), every point of the cutter part moves along (nearly)
+the straight segment between its positions at the two poses, and a test that covers those
+segments misses nothing between samples. The bottom disc is tested in two stages (see
+:meth:`CollisionScene.swept_bottom_gouges`): the hull of a circumscribed
+``HULL_CIRCLE_POINTS``-gon at both poses first, then, only where that hits, the hulls of
+``BOTTOM_PIECES`` fan-shaped pieces of a finer circumscribed polygon, one piece at a time.
+
+The fine gouge BVH is built on first use of :meth:`CollisionScene.swept_bottom_gouges` on
+that scene object: a scene whose only role is to hand out per-pass bands
+(:meth:`CollisionScene.near`) never builds the BVH of the whole (fine) tessellation.
 
 fcl objects hold the GIL and cannot be pickled: they stay inside this module.
 """
@@ -33,11 +41,27 @@ __all__ = ["CollisionScene", "HULL_CIRCLE_POINTS"]
 #: FCL finds support points of a ``Convex`` with up to this many vertices by a scan.
 FCL_BRUTE_FORCE_VERTICES = 32
 #: Points on each circle of a swept-segment hull (the polygon is circumscribed, so the
-#: hull contains the circle): two circles for the bottom disc, four for the shank, so
-#: that every hull stays within FCL_BRUTE_FORCE_VERTICES.
+#: hull contains the circle): two circles for the bottom disc's first test, four for the
+#: shank, so that every hull stays within FCL_BRUTE_FORCE_VERTICES.
 HULL_CIRCLE_POINTS = 16
 SHANK_CIRCLE_POINTS = 8
+#: Fan-shaped pieces of the bottom disc's second test (each spans 360 / 8 = 45 deg < 180
+#: deg, so a piece is convex).
+BOTTOM_PIECES = 8
+#: Polygon vertices of one piece: with the centre, a piece has
+#: ``FCL_BRUTE_FORCE_VERTICES // 2`` points, so its hull at two poses has at most
+#: FCL_BRUTE_FORCE_VERTICES vertices and FCL's vertex scan applies (see ``_hull_hits``).
+PIECE_ARC_POINTS = FCL_BRUTE_FORCE_VERTICES // 2 - 1
+#: Sides of the finer circumscribed polygon: consecutive pieces share an end vertex.
+BOTTOM_POLYGON_SIDES = BOTTOM_PIECES * (PIECE_ARC_POINTS - 1)
+# The finer polygon refines the coarse one (same phase, every coarse tangent point is a
+# fine one), so it lies inside it: the second test never flags what the first did not.
+assert BOTTOM_POLYGON_SIDES % HULL_CIRCLE_POINTS == 0 and BOTTOM_PIECES >= 3
 _ONE_FACE = np.array([3, 0, 1, 2], dtype=np.int32)
+#: Read-only query settings and pose, shared by all queries. A ``CollisionResult`` is not
+#: reused: fcl.collide appends every contact to it (and keeps the objects alive).
+_REQUEST = fcl.CollisionRequest()
+_IDENTITY = fcl.Transform()  # CollisionObject copies it
 
 
 def _bvh(vertices, faces):
@@ -58,6 +82,29 @@ def _circle(radius, z, n=HULL_CIRCLE_POINTS):
     th = 2 * np.pi * (np.arange(n) + 0.5) / n
     rr = radius / np.cos(np.pi / n)
     return np.stack([rr * np.cos(th), rr * np.sin(th), np.full(n, z)], axis=1)
+
+
+def _bottom_pieces(radius):
+    """The fan pieces of the circumscribed ``BOTTOM_POLYGON_SIDES``-gon of the bottom disc:
+    ``(BOTTOM_PIECES, 1 + PIECE_ARC_POINTS, 3)``, the centre then consecutive vertices.
+
+    Piece ``j`` spans the polygon's vertices ``s j - s // 2 .. s j - s // 2 + s`` with
+    ``s = PIECE_ARC_POINTS - 1`` edges (indices modulo the sides), so consecutive pieces
+    share their end vertex and the pieces cover the polygon; piece 0 is the one around the
+    CC point (angle 0).
+    """
+    poly = _circle(radius, 0.0, BOTTOM_POLYGON_SIDES)
+    step = PIECE_ARC_POINTS - 1
+    idx = (np.arange(BOTTOM_PIECES)[:, None] * step + np.arange(PIECE_ARC_POINTS)[None, :]
+           - step // 2) % BOTTOM_POLYGON_SIDES
+    centre = np.zeros((BOTTOM_PIECES, 1, 3))
+    return np.concatenate([centre, poly[idx]], axis=1)
+
+
+def _piece_order(n):
+    """Pieces near the CC point first: 0, 1, n-1, 2, n-2, ..."""
+    k = np.arange(1, n)
+    return np.concatenate([[0], np.where(k % 2 == 1, (k + 1) // 2, n - k // 2)])
 
 
 #: Chordal error of the fine (gouge) tessellation, as a fraction of the gouge limit.
@@ -96,20 +143,34 @@ class CollisionScene:
     gouge_limit: float
     surface_points: np.ndarray
     surface_uv: np.ndarray
-    _gouge: fcl.CollisionObject | None = field(init=False, repr=False)
-    _clear: fcl.CollisionObject = field(init=False, repr=False)
-    _points: cKDTree = field(init=False, repr=False)
+    # built on first use (``_lazy``); a band from ``near`` shares its parent's ``_clear``
+    # and ``_points`` (same meshes), but has its own ``_gouge``
+    _gouge: fcl.CollisionObject | None = field(init=False, repr=False, default=None)
+    _clear: fcl.CollisionObject | None = field(init=False, repr=False, default=None)
+    _points: cKDTree | None = field(init=False, repr=False, default=None)
 
-    def __post_init__(self):
-        object.__setattr__(self, "_points", cKDTree(self.surface_points))
-        gouge = _bvh(self.gouge_vertices, self.gouge_faces) if len(self.gouge_faces) else None
-        object.__setattr__(self, "_gouge", gouge)
-        object.__setattr__(self, "_clear", _bvh(self.clear_vertices, self.clear_faces))
+    def _lazy(self, name, make):
+        obj = getattr(self, name)
+        if obj is None:
+            obj = make()
+            object.__setattr__(self, name, obj)
+        return obj
+
+    def _gouge_bvh(self) -> fcl.CollisionObject:
+        """The BVH of the gouge mesh, built on first use (memory: some 500 bytes a face)."""
+        return self._lazy("_gouge", lambda: _bvh(self.gouge_vertices, self.gouge_faces))
+
+    def _clear_bvh(self) -> fcl.CollisionObject:
+        return self._lazy("_clear", lambda: _bvh(self.clear_vertices, self.clear_faces))
+
+    def _point_tree(self) -> cKDTree:
+        return self._lazy("_points", lambda: cKDTree(self.surface_points))
 
     @property
     def has_gouge_mesh(self) -> bool:
-        """Whether swept bottom segments are tested by FCL (see MAX_GOUGE_MESH_TRIANGLES)."""
-        return self._gouge is not None
+        """Whether swept bottom segments are tested by FCL (see MAX_GOUGE_MESH_TRIANGLES):
+        the scene has gouge faces (their BVH is built on the first such test)."""
+        return len(self.gouge_faces) > 0
 
     @classmethod
     def build(cls, surface, side, gouge_limit, radius):
@@ -141,20 +202,33 @@ class CollisionScene:
         return cls(gv, gf, cv, cf, float(gouge_limit), points[0], np.asarray(points[1]))
 
     def near(self, points, reach):
-        """The same scene with the gouge mesh cut down to faces within ``reach`` of ``points``.
+        """The same scene with the gouge mesh cut down to the faces that come within
+        ``reach`` of ``points`` (every such face, and a few more).
 
         The bottom disc never leaves the neighbourhood of its pass, so per pass the
-        gouge BVH can be this band: smaller, faster to query.
+        gouge BVH can be this band: smaller, faster to query. A face is kept when its
+        centroid lies within ``reach`` plus the face's size (largest centroid-to-vertex
+        distance) of a point, so large faces (a plane's two triangles) whose vertices are
+        all out of reach are kept too.
+
+        This scene's own gouge BVH is not built (nor used); the band's is built when the
+        band first tests a swept bottom. The clearance BVH and the surface points' kd-tree
+        are shared with the band.
         """
         if not self.has_gouge_mesh:
             return self
-        d, _ = cKDTree(np.asarray(points, dtype=float)).query(self.gouge_vertices)
-        keep_v = d <= reach
-        faces = self.gouge_faces[keep_v[self.gouge_faces].any(axis=1)]
+        v, f = self.gouge_vertices, self.gouge_faces
+        centre = (v[f[:, 0]] + v[f[:, 1]] + v[f[:, 2]]) / 3.0
+        size = np.max([np.linalg.norm(v[f[:, i]] - centre, axis=1) for i in range(3)], axis=0)
+        d, _ = cKDTree(np.asarray(points, dtype=float).reshape(-1, 3)).query(centre)
+        faces = f[d <= reach + size]
         used, inverse = np.unique(faces, return_inverse=True)
-        return CollisionScene(self.gouge_vertices[used], inverse.reshape(-1, 3).astype(np.int32),
+        band = CollisionScene(self.gouge_vertices[used], inverse.reshape(-1, 3).astype(np.int32),
                               self.clear_vertices, self.clear_faces, self.gouge_limit,
                               self.surface_points, self.surface_uv)
+        object.__setattr__(band, "_clear", self._clear_bvh())
+        object.__setattr__(band, "_points", self._point_tree())
+        return band
 
     @staticmethod
     def _hull_hits(vertices_world, target):
@@ -166,15 +240,19 @@ class CollisionScene:
         ten times the query. tests/test_scene.py checks this against true hull faces.
         """
         geom = fcl.Convex(vertices_world, 1, _ONE_FACE)
-        obj = fcl.CollisionObject(geom, fcl.Transform())
-        return fcl.collide(obj, target, fcl.CollisionRequest(), fcl.CollisionResult()) > 0
+        obj = fcl.CollisionObject(geom, _IDENTITY)
+        return fcl.collide(obj, target, _REQUEST, fcl.CollisionResult()) > 0
+
+    @staticmethod
+    def _world(matrices, local_points):
+        """``local_points (..., 3)`` placed by ``matrices (k, 4, 4)``: ``(k, ..., 3)``."""
+        m = np.asarray(matrices, dtype=float)
+        return np.einsum("kij,...j->k...i", m[:, :3, :3], local_points) \
+            + m[:, :3, 3].reshape((len(m),) + (1,) * (np.ndim(local_points) - 1) + (3,))
 
     def _swept(self, start, end, local_points, target):
         """Per pose pair ``(start[k], end[k])``: does the hull of ``local_points`` at both hit?"""
-        def world(m):
-            return np.einsum("nij,pj->npi", m[:, :3, :3], local_points) + m[:, None, :3, 3]
-
-        a, b = world(np.asarray(start)), world(np.asarray(end))
+        a, b = self._world(start, local_points), self._world(end, local_points)
         out = np.zeros(len(a), dtype=bool)
         for k in range(len(out)):  # one FCL query per segment: fcl has no batched API
             out[k] = self._hull_hits(np.concatenate([a[k], b[k]]), target)
@@ -184,17 +262,60 @@ class CollisionScene:
         """Swept bottom-disc segments reaching below ``gouge_limit``: ``(k,)`` bool.
 
         ``start``, ``end`` are the cutter-to-workpiece 4x4 matrices ``(k, 4, 4)`` of the
-        poses at both ends of each segment.
+        poses at both ends of each segment. A segment is flagged when, for some piece
+        ``P_j`` of the disc, the convex hull of ``P_j`` at both poses meets the gouge mesh.
+
+        What is covered. The pieces: the circumscribed ``BOTTOM_POLYGON_SIDES``-gon
+        (tangent to the circle at the CC point, like every polygon here) cut into
+        ``BOTTOM_PIECES`` fans, each the convex hull of the centre and
+        ``PIECE_ARC_POINTS`` consecutive vertices (45 deg). Write ``A p``, ``B p`` for a
+        point ``p`` of the cutter frame placed at the segment's two poses. The union of
+        the sets ``H_j = hull(A P_j u B P_j)`` contains
+
+        * the (circumscribed) disc at each end pose, and
+        * for every disc point ``p``, the straight segment from ``A p`` to ``B p``.
+
+        Proof: the fans cover the polygon, which contains the disc, so ``p`` lies in some
+        ``P_j``; then ``A p`` lies in ``A P_j`` and ``B p`` in ``B P_j``, both in ``H_j``,
+        and ``H_j`` is convex, so it contains the segment between them. The old test (one
+        hull of the whole ``HULL_CIRCLE_POINTS``-gon ``D`` at both poses) contains the same
+        segments, and the same assumption covers both: between samples the disc moves
+        (nearly) by straight point paths. So for straight-line sweeps the test is no
+        weaker than the old one. What it leaves out is what made the old one over-flag:
+        the rest of ``hull(A D u B D)``, mixtures of *different* disc points at the two
+        poses (for a tilted disc that turns, chords well below the disc), and the
+        16-gon's corners: ``r (1 / cos(pi / 16) - 1) = 0.020 r`` out of the circle,
+        ``0.020 r sin(lead)`` below the disc's lowest point where a corner faces down,
+        against ``3.9e-4 r`` out for the 112-gon.
+
+        Cost: the 16-gon hull is tested first, and the pieces (up to ``BOTTOM_PIECES``
+        queries, the one around the CC point first) only where it hits. That changes no
+        answer: the fine polygon refines the coarse one (``BOTTOM_POLYGON_SIDES`` is a
+        multiple of ``HULL_CIRCLE_POINTS``, same phase), so it lies inside it and every
+        ``H_j`` lies inside the 16-gon's hull. The gouge BVH is built here on first use.
         """
-        if self._gouge is None:
-            return np.zeros(len(start), dtype=bool)
-        return self._swept(start, end, _circle(radius, 0.0), self._gouge)
+        n = len(start)
+        if not self.has_gouge_mesh or n == 0:
+            return np.zeros(n, dtype=bool)
+        target = self._gouge_bvh()
+        start, end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+        coarse = self._swept(start, end, _circle(radius, 0.0), target)
+        todo = np.flatnonzero(coarse)
+        if todo.size == 0:
+            return coarse
+        pieces = _bottom_pieces(radius)[_piece_order(BOTTOM_PIECES)]
+        a, b = self._world(start[todo], pieces), self._world(end[todo], pieces)
+        out = np.zeros(n, dtype=bool)
+        for i, k in enumerate(todo):
+            out[k] = any(self._hull_hits(np.concatenate([a[i, j], b[i, j]]), target)
+                         for j in range(BOTTOM_PIECES))
+        return out
 
     def swept_shank_hits(self, start, end, radius, z_min, length):
         """Swept shank segments (``z_min <= z <= length``) meeting the clearance mesh: ``(k,)``."""
         local = np.concatenate([_circle(radius, z_min, SHANK_CIRCLE_POINTS),
                                 _circle(radius, length, SHANK_CIRCLE_POINTS)])
-        return self._swept(start, end, local, self._clear)
+        return self._swept(start, end, local, self._clear_bvh())
 
     def intrusion(self, matrices, radius, length, shank):
         """How deep the surface's points lie inside the cutter solid, per pose.
@@ -226,7 +347,7 @@ class CollisionScene:
         for k in range(len(m)):  # per pose: a kd-tree ball, then the points near it
             top = length if shank[k] else min(radius, length)
             centre = m[k, :3, 3] + 0.5 * top * m[k, :3, 2]
-            idx = self._points.query_ball_point(centre, float(np.hypot(radius, 0.5 * top)))
+            idx = self._point_tree().query_ball_point(centre, float(np.hypot(radius, 0.5 * top)))
             if not idx:
                 continue
             local = (self.surface_points[idx] - m[k, :3, 3]) @ m[k, :3, :3]
@@ -254,7 +375,8 @@ class CollisionScene:
         cyl = fcl.Cylinder(radius, length - z_min)
         centre = m[:, :3, 3] + 0.5 * (z_min + length) * m[:, :3, 2]
         out = np.zeros(len(m), dtype=bool)
+        clear = self._clear_bvh()
         for k in range(len(m)):  # one FCL query per pose: fcl has no batched API
             obj = fcl.CollisionObject(cyl, fcl.Transform(m[k, :3, :3], centre[k]))
-            out[k] = fcl.collide(obj, self._clear, fcl.CollisionRequest(), fcl.CollisionResult()) > 0
+            out[k] = fcl.collide(obj, clear, _REQUEST, fcl.CollisionResult()) > 0
         return out
