@@ -39,7 +39,7 @@ from camkit.toolpath.interpolation import RationalInterpolation
 from camkit.toolpath.orientation import OrientationRules
 from camkit.toolpath.plan import CL_GOUGE_FRACTION, PassResult, PassSettings, plan_pass
 from camkit.verify.motion_check import Limits, MotionCheck
-from camkit.verify.verifier import Verifier, build_verifier
+from camkit.verify.verifier import PASS_REACH, Verifier, build_verifier
 
 __all__ = ["run", "RunResult", "PassOutcome", "Plan", "RunContext", "plan", "run_context",
            "APT_FRACTION", "APT_CHECK_SAMPLES"]
@@ -362,10 +362,16 @@ def _check_links(outcomes, verifier: Verifier, clearance, limits: Limits):
             moves.append((f"rapid from pass {i} to pass {i + 1}", up1, o.axes[-1],
                           n.tips[0] + clearance * n.axes[0], n.axes[0]))
     worst, samples = 0.0, 0
+    r = verifier.cutter.radius
+
+    def count(ta, tb):  # samples of a move: LINK_SPACING radii apart at most
+        return max(2, int(np.ceil(np.linalg.norm(tb - ta) / (LINK_SPACING * r))) + 1)
+
+    # the gouge mesh of the band the moves can reach (not of the whole surface)
+    tips = np.concatenate([np.linspace(ta, tb, count(ta, tb)) for _, ta, _, tb, _ in moves])
+    verifier = verifier.near(tips, PASS_REACH * r)
     for name, ta, aa, tb, ab in moves:
-        k = max(2, int(np.ceil(np.linalg.norm(tb - ta) / (LINK_SPACING * verifier.cutter.radius)))
-                + 1)
-        s = np.linspace(0.0, 1.0, k)
+        s = np.linspace(0.0, 1.0, count(ta, tb))
 
         def pose_at(si, ta=ta, aa=aa, tb=tb, ab=ab):
             tt, ax = interpolate_tip_axis(ta, aa, tb, ab, si)

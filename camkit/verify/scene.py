@@ -64,6 +64,16 @@ _REQUEST = fcl.CollisionRequest()
 _IDENTITY = fcl.Transform()  # CollisionObject copies it
 
 
+_NO_VERTICES = np.zeros((0, 3))
+_NO_FACES = np.zeros((0, 3), dtype=np.int32)
+
+
+def _offset(surface, side, tess, amount):
+    """Vertices of ``tess`` moved by ``amount`` along the tool-side normal ``(n, 3)``."""
+    n = side * surface.normal(tess.uv[:, 0], tess.uv[:, 1])
+    return tess.vertices + amount * n
+
+
 def _bvh(vertices, faces):
     model = fcl.BVHModel()
     model.beginModel(len(vertices), len(faces))
@@ -134,6 +144,11 @@ class CollisionScene:
         the points :meth:`intrusion` tests against the cutter solid.
     surface_uv : (p, 2) ndarray
         Their surface parameters.
+    clear_uv : (n', 2) ndarray
+        Surface parameters of the clearance mesh's vertices (where a band's region is
+        found, :meth:`band`).
+    clear_tolerance : float
+        The chordal tolerance the clearance mesh was built for.
     """
 
     gouge_vertices: np.ndarray
@@ -143,6 +158,8 @@ class CollisionScene:
     gouge_limit: float
     surface_points: np.ndarray
     surface_uv: np.ndarray
+    clear_uv: np.ndarray
+    clear_tolerance: float
     # built on first use (``_lazy``); a band from ``near`` shares its parent's ``_clear``
     # and ``_points`` (same meshes), but has its own ``_gouge``
     _gouge: fcl.CollisionObject | None = field(init=False, repr=False, default=None)
@@ -173,8 +190,8 @@ class CollisionScene:
         return len(self.gouge_faces) > 0
 
     @classmethod
-    def build(cls, surface, side, gouge_limit, radius):
-        """Tessellate ``surface`` twice and offset the meshes (module docstring).
+    def build(cls, surface, side, gouge_limit, radius, fine=True):
+        """Tessellate ``surface`` and offset the meshes (module docstring).
 
         Parameters
         ----------
@@ -184,22 +201,66 @@ class CollisionScene:
         gouge_limit : float
         radius : float
             Cutter radius (sets the coarse mesh's chordal error).
+        fine : bool
+            Also build the fine gouge mesh of the whole surface. ``False``: the scene
+            holds the clearance mesh only, and :meth:`band` tessellates the fine mesh
+            just where a pass (or a move) can reach.
         """
-        def offset_mesh(tol, sign, amount):
-            tess = surface.tessellate(tol)
-            eps = tess.chordal_error
-            n = side * surface.normal(tess.uv[:, 0], tess.uv[:, 1])
-            raw = np.asarray(tess.mesh.vertices)
-            return raw + sign * amount(eps) * n, np.asarray(tess.mesh.faces), (raw, tess.uv)
-
         coarse = CLEARANCE_MESH_FRACTION * radius
-        fine = GOUGE_MESH_FRACTION * gouge_limit
-        cv, cf, points = offset_mesh(coarse, +1.0, lambda e: e)
-        if len(cf) * coarse / fine <= MAX_GOUGE_MESH_TRIANGLES:
-            gv, gf, points = offset_mesh(fine, -1.0, lambda e: gouge_limit - e)
-        else:
-            gv, gf = np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int32)
-        return cls(gv, gf, cv, cf, float(gouge_limit), points[0], np.asarray(points[1]))
+        tess = surface.tessellate(coarse)
+        cv = _offset(surface, side, tess, +tess.chordal_error)
+        scene = cls(_NO_VERTICES, _NO_FACES, cv, tess.faces, float(gouge_limit),
+                    tess.vertices, tess.uv, tess.uv, coarse)
+        if not fine:
+            return scene
+        return scene._with_fine(surface, side, None) or scene
+
+    def _with_fine(self, surface, side, region):
+        """This scene with the fine gouge mesh of ``region`` (None: the whole domain), or
+        None when that mesh would exceed ``MAX_GOUGE_MESH_TRIANGLES``."""
+        fine_tol = GOUGE_MESH_FRACTION * self.gouge_limit
+        faces = self.clear_faces
+        if region is not None:
+            (u0, u1), (v0, v1) = region
+            uv = self.clear_uv[faces].mean(axis=1)
+            faces = faces[(uv[:, 0] >= u0) & (uv[:, 0] <= u1) & (uv[:, 1] >= v0) & (uv[:, 1] <= v1)]
+        if len(faces) * self.clear_tolerance / fine_tol > MAX_GOUGE_MESH_TRIANGLES:
+            return None
+        tess = surface.tessellate(fine_tol, region=region)
+        gv = _offset(surface, side, tess, -(self.gouge_limit - tess.chordal_error))
+        scene = CollisionScene(gv, tess.faces, self.clear_vertices, self.clear_faces,
+                               self.gouge_limit, tess.vertices, tess.uv, self.clear_uv,
+                               self.clear_tolerance)
+        object.__setattr__(scene, "_clear", self._clear)  # shared if built (small: coarse)
+        return scene
+
+    def band(self, surface, side, points, reach):
+        """A scene for cutting near ``points``: the fine gouge mesh tessellated only on
+        the parameter rectangle of the clearance-mesh faces that come within ``reach``
+        of ``points``, then cut to the faces within reach (:meth:`near`).
+
+        Every surface point within ``reach`` of a point lies on a clearance face whose
+        centroid is within ``reach`` plus the face's size (plus the mesh's chordal error)
+        of it, so the rectangle of those faces' vertices holds the whole band. Returns
+        this scene cut by :meth:`near` where it already has a fine mesh, and itself
+        (no gouge mesh) when the band's mesh would be too large.
+        """
+        if self.has_gouge_mesh:
+            return self.near(points, reach)
+        v, f = self.clear_vertices, self.clear_faces
+        centre = (v[f[:, 0]] + v[f[:, 1]] + v[f[:, 2]]) / 3.0
+        size = np.max([np.linalg.norm(v[f[:, i]] - centre, axis=1) for i in range(3)], axis=0)
+        d, _ = cKDTree(np.asarray(points, dtype=float).reshape(-1, 3)).query(centre)
+        near = f[d <= reach + size + 2.0 * self.clear_tolerance]
+        if len(near) == 0:
+            return self
+        uv = self.clear_uv[np.unique(near)]
+        region = tuple((float(lo), float(hi)) for lo, hi in zip(uv.min(axis=0), uv.max(axis=0),
+                                                                 strict=True))
+        if region[0][0] >= region[0][1] or region[1][0] >= region[1][1]:
+            return self
+        fine = self._with_fine(surface, side, region)
+        return self if fine is None else fine.near(points, reach)
 
     def near(self, points, reach):
         """The same scene with the gouge mesh cut down to the faces that come within
@@ -225,7 +286,8 @@ class CollisionScene:
         used, inverse = np.unique(faces, return_inverse=True)
         band = CollisionScene(self.gouge_vertices[used], inverse.reshape(-1, 3).astype(np.int32),
                               self.clear_vertices, self.clear_faces, self.gouge_limit,
-                              self.surface_points, self.surface_uv)
+                              self.surface_points, self.surface_uv, self.clear_uv,
+                              self.clear_tolerance)
         object.__setattr__(band, "_clear", self._clear_bvh())
         object.__setattr__(band, "_points", self._point_tree())
         return band

@@ -77,11 +77,13 @@ class Verifier:
 
     # ------------------------------------------------------------------ derived contexts
     def near(self, points, reach) -> Verifier:
-        """The same verifier with the FCL gouge mesh cut to within ``reach`` of ``points``."""
-        return replace(self, scene=self.scene.near(points, reach))
+        """The verifier for cutting near ``points`` (``(k, 3)``): the FCL gouge mesh
+        tessellated at the gouge limit's density only where the surface comes within
+        ``reach`` of them (:meth:`CollisionScene.band`)."""
+        return replace(self, scene=self.scene.band(self.surface, self.side, points, reach))
 
     def for_pass(self, curve: PassCurve) -> Verifier:
-        """The verifier of one pass: the gouge mesh cut to the band the pass can touch
+        """The verifier of one pass: the gouge mesh of the band the pass can touch
         (``PASS_REACH`` radii around ``PASS_BAND_POINTS`` points of the pass curve)."""
         return self.near(curve.points(np.linspace(*curve.domain, PASS_BAND_POINTS)),
                          PASS_REACH * self.cutter.radius)
@@ -171,9 +173,10 @@ class Verifier:
 
 def build_verifier(surface: Surface, cutter: FlatEndCutter, limits: Limits,
                    tool_side: str = OPERATION_DEFAULTS["tool_side"]) -> Verifier:
-    """The verifier of a surface, a cutter and limits: tessellate, build the FCL scene at
-    the density ``limits.gouge`` needs, and the exact checker with rim samples fine
-    enough for it.
+    """The verifier of a surface, a cutter and limits: the FCL clearance scene of the
+    whole surface and the exact checker with rim samples fine enough for ``limits.gouge``.
+    The fine gouge mesh is tessellated per band (:meth:`Verifier.near`,
+    :meth:`Verifier.for_pass`), only where a pass or move can reach.
 
     Parameters
     ----------
@@ -188,7 +191,7 @@ def build_verifier(surface: Surface, cutter: FlatEndCutter, limits: Limits,
     Verifier
     """
     side = tool_side_sign(surface, tool_side)
-    scene = CollisionScene.build(surface, side, limits.gouge, cutter.radius)
+    scene = CollisionScene.build(surface, side, limits.gouge, cutter.radius, fine=False)
     checker = InterferenceChecker(SurfaceDistance(surface, side), cutter,
                                   InterferenceChecker.rim_points_for(cutter.radius, limits.gouge))
     return Verifier(surface, side, cutter, limits, checker, scene)
