@@ -376,3 +376,31 @@ def test_band_keeps_large_faces_whose_vertices_are_out_of_reach():
     assert band.has_gouge_mesh and len(band.gouge_faces) == len(scene.gouge_faces)
     far = scene.near(np.array([[10.0, 0.0, 0.0]]), 0.3)
     assert not far.has_gouge_mesh
+
+
+def test_a_band_tessellates_every_surface_point_within_reach():
+    """``band``: the fine mesh is tessellated only on a parameter rectangle, which must
+    hold every surface point within ``reach`` of the points (checked on a dense grid of
+    the surface, an independent route), at the fine mesh's density."""
+    s = camkit.load_surface("data/paper_example.json")
+    limit, reach = 0.00075, 0.75
+    scene = CollisionScene.build(s, 1.0, limit, 0.3, fine=False)
+    assert not scene.has_gouge_mesh
+    whole_faces = len(CollisionScene.build(s, 1.0, limit, 0.3).gouge_faces)
+    for at in (0.0, 0.3, 0.97):
+        pts = s.evaluate(np.full(80, at), np.linspace(0, 1, 80))
+        band = scene.band(s, 1.0, pts, reach)
+        assert band.has_gouge_mesh
+        g = np.linspace(0, 1, 301)
+        uu, vv = np.meshgrid(g, g, indexing="ij")
+        grid = s.evaluate(uu.ravel(), vv.ravel())
+        inside = cKDTree(pts).query(grid)[0] <= reach
+        lo, hi = band.surface_uv.min(axis=0), band.surface_uv.max(axis=0)
+        uv = np.stack([uu.ravel(), vv.ravel()], 1)[inside]
+        assert np.all(uv >= lo - 1e-12) and np.all(uv <= hi + 1e-12)
+        # and every such point is within a face's size of a kept gouge face's corner
+        tri = band.gouge_vertices[band.gouge_faces]
+        size = np.linalg.norm(tri - tri.mean(axis=1, keepdims=True), axis=2).max()
+        assert cKDTree(tri.reshape(-1, 3)).query(grid[inside])[0].max() <= 2 * size + limit
+        # the band is far smaller than the whole fine mesh
+        assert len(band.gouge_faces) < 0.6 * whole_faces

@@ -23,6 +23,8 @@ from camkit.verify.distance import SurfaceDistance
 
 __all__ = ["PoseChecks", "InterferenceChecker", "RIM_POINTS", "RINGS", "SIDE_AROUND", "SIDE_LEVELS"]
 
+#: Cutter points projected onto the surface at once (memory: about 1 kB a point).
+CHECK_BLOCK_POINTS = 2**16
 #: Sample points on the rim of the bottom face.
 RIM_POINTS = 48
 #: Upper bound of the rim samples for tight gouge limits.
@@ -155,7 +157,15 @@ class InterferenceChecker:
         return out
 
     def _distances(self, matrices, local):
-        world = np.einsum("nij,pj->npi", matrices[:, :3, :3], local) + matrices[:, None, :3, 3]
-        n, k = world.shape[:2]
-        sd, uv = self.distance(world.reshape(-1, 3))
-        return sd.reshape(n, k), uv.reshape(n, k, 2)
+        """Signed distances ``(n, k)`` and foot parameters ``(n, k, 2)`` of the cutter
+        points ``local (k, 3)`` at each pose, projected ``CHECK_BLOCK_POINTS`` at a time so
+        that the projection's temporaries stay small."""
+        n, k = len(matrices), len(local)
+        sd, uv = np.empty((n, k)), np.empty((n, k, 2))
+        step = max(1, CHECK_BLOCK_POINTS // k)
+        for i in range(0, n, step):  # blocks of whole poses
+            m = matrices[i:i + step]
+            world = np.einsum("nij,pj->npi", m[:, :3, :3], local) + m[:, None, :3, 3]
+            d, w = self.distance(world.reshape(-1, 3))
+            sd[i:i + step], uv[i:i + step] = d.reshape(len(m), k), w.reshape(len(m), k, 2)
+        return sd, uv
