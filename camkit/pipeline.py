@@ -367,17 +367,16 @@ def _check_links(outcomes, verifier: Verifier, clearance, limits: Limits):
     def count(ta, tb):  # samples of a move: LINK_SPACING radii apart at most
         return max(2, int(np.ceil(np.linalg.norm(tb - ta) / (LINK_SPACING * r))) + 1)
 
-    # the gouge mesh of the band the moves can reach (not of the whole surface)
-    tips = np.concatenate([np.linspace(ta, tb, count(ta, tb)) for _, ta, _, tb, _ in moves])
-    verifier = verifier.near(tips, PASS_REACH * r)
     for name, ta, aa, tb, ab in moves:
         s = np.linspace(0.0, 1.0, count(ta, tb))
+        # the gouge mesh of the band this move can reach (not of the whole surface)
+        near = verifier.near(np.linspace(ta, tb, len(s)), PASS_REACH * r)
 
         def pose_at(si, ta=ta, aa=aa, tb=tb, ab=ab):
             tt, ax = interpolate_tip_axis(ta, aa, tb, ab, si)
             return pose_matrices(tt, ax)
 
-        x, checks, _ = verifier.check_poses(pose_at, s, limits, prove_clear=True)
+        x, checks, _ = near.check_poses(pose_at, s, limits, prove_clear=True)
         samples += len(x)
         depth = np.maximum(checks.gouge, checks.collision)
         # the plunge ends on the CC point and the retract starts there: that contact is
