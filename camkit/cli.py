@@ -31,7 +31,7 @@ import tempfile
 import traceback
 from pathlib import Path
 
-from camkit import __version__
+from camkit import __version__, interrupt
 from camkit.errors import CamkitError
 from camkit.options import BAND_GOUGES, BAND_RADIUS_DIVISOR, BAND_TOLERANCES, OPERATION_DEFAULTS
 
@@ -211,7 +211,8 @@ def main(argv=None) -> int:
     except SystemExit as e:  # --help, --version, usage errors
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
     state = _State()
-    previous = _trap_sigterm()
+    previous = _trap_stop_signals()
+    interrupt.arm()
     try:
         if args.command == "run":
             return _cmd_run(args, state)
@@ -231,22 +232,24 @@ def main(argv=None) -> int:
         _eprint(f"{PROG}: internal error: {type(e).__name__}: {_one_line(e)}{where}")
         return EXIT_INTERNAL
     finally:
-        _restore_sigterm(previous)
+        interrupt.disarm()
+        if argv is not None:  # called as a library: give the caller its handlers back;
+            _restore_signals(previous)  # as the program, keep them to the exit (a late
+            # stop then finds the run complete instead of killing the process)
     return EXIT_OK  # pragma: no cover
 
 
-def _trap_sigterm():
-    """Turn SIGTERM (a scheduler's or ``kill``'s stop) into the Ctrl-C path, so that the
-    run cleans up its temporary output directory; returns the previous handler."""
-    def stop(signum, frame):
-        raise KeyboardInterrupt
-
+def _trap_stop_signals():
+    """Route SIGINT and SIGTERM (Ctrl-C, a scheduler's or ``kill``'s stop) through
+    :mod:`camkit.interrupt`, so that the run cleans up its temporary output directory or
+    publishes everything; returns the previous handlers (None off the main thread)."""
     try:
-        return signal.signal(signal.SIGTERM, stop)
+        return {s: signal.signal(s, interrupt.handler) for s in interrupt.STOP_SIGNALS}
     except ValueError:  # not the main thread: leave signals alone
         return None
 
 
-def _restore_sigterm(previous):
+def _restore_signals(previous):
     if previous is not None:
-        signal.signal(signal.SIGTERM, previous)
+        for s, h in previous.items():
+            signal.signal(s, h)

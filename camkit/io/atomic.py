@@ -19,6 +19,7 @@ import shutil
 import tempfile
 from pathlib import Path, PurePosixPath, PureWindowsPath
 
+from camkit import interrupt
 from camkit.errors import InputError
 
 __all__ = ["atomic_write_text", "atomic_write_bytes", "atomic_output_dir",
@@ -138,7 +139,10 @@ def atomic_output_dir(final_dir):
     tmp = Path(tempfile.mkdtemp(prefix=f".{final_dir.name}{TMP_DIR_MARK}", dir=parent))
     try:
         yield tmp
-        _publish(tmp, final_dir)
+        interrupt.raise_if_requested()
+        with interrupt.shielded():  # all files or none: no stop in the middle
+            _publish(tmp, final_dir)
+            interrupt.disarm()      # published: the run is complete
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
