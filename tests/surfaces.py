@@ -63,3 +63,40 @@ def floor_with_rib(height=0.009, at=0.128):
     cp = [[[gx[i], y, z[i]] for y in (-0.8, 0.8)] for i in range(nu)]
     return {"name": "rib", "type": "bspline", "degree": [3, 1], "control_points": cp,
             "knots_u": ku.tolist(), "knots_v": [0, 0, 1, 1]}
+
+
+def floor_with_far_rib(x_rib=-1.2, height=1.0, y_range=(0.6, 1.4), width=3.0, length=2.0):
+    """A bicubic floor with a thin tall rib along ``y`` at ``x = x_rib``: far outside a
+    pass at ``x = 0``'s band (2.5 cutter radii) but within reach of a steeply tilted
+    cutter's shank."""
+    p = 3
+    ur = (x_rib + width / 2) / width
+    inner = np.unique(np.concatenate([np.linspace(0, 1, 31)[1:-1], ur + 0.002 * np.arange(-15, 16)]))
+    ku = np.concatenate([[0] * 4, inner[(inner > 0) & (inner < 1)], [1] * 4])
+    kv = np.concatenate([[0] * 4, np.linspace(0, 1, 21)[1:-1], [1] * 4])
+    gx = np.array([ku[i + 1:i + p + 1].mean() for i in range(len(ku) - p - 1)])
+    gy = np.array([kv[j + 1:j + p + 1].mean() for j in range(len(kv) - p - 1)])
+    z = np.zeros((len(gx), len(gy)))
+    y = gy * length
+    z[np.argmin(abs(gx - ur)), (y >= y_range[0]) & (y <= y_range[1])] = height
+    cp = [[[gx[a] * width - width / 2, y[b], z[a, b]] for b in range(len(gy))] for a in range(len(gx))]
+    return {"name": "far_rib", "type": "bspline", "degree": [3, 3], "control_points": cp,
+            "knots_u": ku.tolist(), "knots_v": kv.tolist()}
+
+
+def crowded_floor_with_rib(crowd=0.998, rib_y=1.5, rib_height=0.009, rib_x=(0.05, 0.3)):
+    """A bilinear floor whose ``v`` parametrisation crowds 98 % of the length into the
+    last 0.2 % of the domain, with a low cross rib there: a pass band built from points
+    evenly spaced in the parameter misses it."""
+    y0, length, width = 0.05, 3.0, 3.0
+    ys_b = np.unique(np.round(np.concatenate([np.arange(y0, length + 1e-9, 0.05),
+                                              [rib_y - 0.004, rib_y, rib_y + 0.004]]), 9))
+    ys = np.concatenate([np.linspace(0, y0, 6), ys_b[1:]])
+    vs = np.concatenate([np.linspace(0, crowd, 6), (crowd + (ys_b - y0) / (length - y0) * (1 - crowd))[1:]])
+    xs = np.unique(np.round(np.concatenate([np.linspace(-width / 2, width / 2, 31),
+                                            [rib_x[0] - 0.05, rib_x[0], rib_x[1], rib_x[1] + 0.05]]), 9))
+    us = (xs + width / 2) / width
+    cp = [[[float(x), float(y), rib_height if (abs(y - rib_y) < 1e-12 and rib_x[0] - 1e-12 <= x
+                                               <= rib_x[1] + 1e-12) else 0.0] for y in ys] for x in xs]
+    return {"name": "crowded", "type": "bspline", "degree": [1, 1], "control_points": cp,
+            "knots_u": [0.0, *us.tolist(), 1.0], "knots_v": [0.0, *vs.tolist(), 1.0]}

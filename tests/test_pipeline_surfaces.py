@@ -174,3 +174,20 @@ def test_a_rib_narrower_than_the_sample_circles_is_found(tmp_path):
     with pytest.raises(InfeasibleError, match=r"gouge 0\.00[2-4]\d* .* near \(u, v\)=\(0\.12\d*, "):
         camkit.run(cfg)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_a_far_rib_that_only_the_tilted_shank_reaches_is_found(tmp_path):
+    """Review case: the last-resort point test must see the whole surface, not only the
+    pass band, since the shank reaches L from the tip."""
+    cfg = pipeline(tmp_path, surfaces.floor_with_far_rib(), 0.5, lead=60, tilt=89, max_tilt=89,
+                   max_iterations=2)
+    with pytest.raises(InfeasibleError, match=r"collision .* near \(u, v\)=\(0\.1"):
+        camkit.run(cfg)
+
+
+@pytest.mark.slow
+def test_a_rib_in_a_crowded_parametrisation_is_found(tmp_path):
+    """Review case: the pass band is built from points spaced by length, not parameter."""
+    with pytest.raises(InfeasibleError, match=r"gouge .* near \(u, v\)=\(0\.5"):
+        camkit.run(pipeline(tmp_path, surfaces.crowded_floor_with_rib(), 0.5))

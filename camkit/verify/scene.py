@@ -140,8 +140,9 @@ class CollisionScene:
         The coarse mesh moved out of the material by its chordal error.
     gouge_limit : float
     surface_points : (p, 3) ndarray
-        Vertices of the tessellation on the surface itself (the fine one where built):
-        the points :meth:`intrusion` tests against the cutter solid.
+        Vertices of the tessellation on the surface itself, the points :meth:`intrusion`
+        tests against the cutter solid: the fine mesh's where it is built, and the whole
+        surface's coarse ones besides (the shank reaches beyond a band).
     surface_uv : (p, 2) ndarray
         Their surface parameters.
     clear_uv : (n', 2) ndarray
@@ -228,8 +229,12 @@ class CollisionScene:
             return None
         tess = surface.tessellate(fine_tol, region=region)
         gv = _offset(surface, side, tess, -(self.gouge_limit - tess.chordal_error))
+        points, uv = tess.vertices, tess.uv
+        if region is not None:  # the shank reaches beyond the band: keep the whole
+            points = np.concatenate([points, self.surface_points])  # surface's points
+            uv = np.concatenate([uv, self.surface_uv])               # for intrusion()
         scene = CollisionScene(gv, tess.faces, self.clear_vertices, self.clear_faces,
-                               self.gouge_limit, tess.vertices, tess.uv, self.clear_uv,
+                               self.gouge_limit, points, uv, self.clear_uv,
                                self.clear_tolerance)
         object.__setattr__(scene, "_clear", self._clear)  # shared if built (small: coarse)
         return scene

@@ -36,13 +36,20 @@ from camkit.verify.interference import InterferenceChecker, PoseChecks
 from camkit.verify.motion_check import Limits, MotionCheck
 from camkit.verify.scene import CLEARANCE_MESH_FRACTION, CollisionScene
 
-__all__ = ["Verifier", "build_verifier", "Limits", "PASS_REACH", "PASS_BAND_POINTS"]
+__all__ = ["Verifier", "build_verifier", "pass_points", "Limits", "PASS_REACH",
+           "PASS_BAND_POINTS", "PASS_BAND_SPACING"]
 
 #: Reach of a pass's gouge mesh around its pass curve, in cutter radii: the bottom disc
 #: (radius 1) tilted by any admissible posture stays well inside it.
 PASS_REACH = 2.5
-#: Points of the pass curve that define that band.
+#: Points of the pass curve that define that band: at least this many, evenly in the
+#: parameter, then refined until consecutive points are at most PASS_BAND_SPACING radii
+#: apart, so that every point of the curve is within half that of one of them and the
+#: band holds the bottom disc (2 radii from its CC point) with room to spare.
 PASS_BAND_POINTS = 400
+PASS_BAND_SPACING = 0.25
+#: Refinements of :func:`pass_points` at most (each halves the too-long intervals).
+PASS_POINTS_MAX_HALVINGS = 30
 #: :meth:`Verifier.clear_of_part` grows the cutter by this many times the clearance
 #: mesh's tolerance: twice covers the surface-to-mesh distance (chordal error plus the
 #: offset), the third is slack for the offset's interpolated normals.
@@ -84,9 +91,10 @@ class Verifier:
 
     def for_pass(self, curve: PassCurve) -> Verifier:
         """The verifier of one pass: the gouge mesh of the band the pass can touch
-        (``PASS_REACH`` radii around ``PASS_BAND_POINTS`` points of the pass curve)."""
-        return self.near(curve.points(np.linspace(*curve.domain, PASS_BAND_POINTS)),
-                         PASS_REACH * self.cutter.radius)
+        (``PASS_REACH`` radii around points of the pass curve at most
+        ``PASS_BAND_SPACING`` radii apart, :func:`pass_points`)."""
+        r = self.cutter.radius
+        return self.near(pass_points(curve, PASS_BAND_SPACING * r), PASS_REACH * r)
 
     @property
     def fcl_swept_bottom(self) -> bool:
@@ -169,6 +177,25 @@ class Verifier:
         midpoints); see :func:`camkit.verify.motion_check.confirm`."""
         x = machine_samples(motion, self.cutter.radius, tolerance)
         return mc.confirm(self, motion, curve, check, x)
+
+
+def pass_points(curve: PassCurve, spacing: float) -> np.ndarray:
+    """Points of ``curve`` no farther apart than ``spacing`` (model units): ``(k, 3)``.
+
+    Starts from ``PASS_BAND_POINTS`` points evenly in the parameter and halves every
+    interval whose chord is longer than ``spacing`` (a strongly non-uniform
+    parametrisation crowds most of the length into a few intervals).
+    """
+    w = np.linspace(*curve.domain, PASS_BAND_POINTS)
+    pts = curve.points(w)
+    for _ in range(PASS_POINTS_MAX_HALVINGS):
+        long = np.flatnonzero(np.linalg.norm(np.diff(pts, axis=0), axis=1) > spacing)
+        if long.size == 0:
+            break
+        mid = 0.5 * (w[long] + w[long + 1])
+        w = np.insert(w, long + 1, mid)
+        pts = np.insert(pts, long + 1, curve.points(mid), axis=0)
+    return pts
 
 
 def build_verifier(surface: Surface, cutter: FlatEndCutter, limits: Limits,
