@@ -40,8 +40,28 @@ from camkit.geometry.differential import (
     FundamentalForms,
     PrincipalCurvatures,
 )
-from camkit.geometry.project import Projection
-from camkit.geometry.tessellate import Tessellation
+
+# GRID_BLOCK_ROWS, PROJ_* and TESS_* (public constants of this module before the package
+# was split) stay importable from here; their home is the module named.
+from camkit.geometry.evaluation import GRID_BLOCK_ROWS  # noqa: F401
+from camkit.geometry.project import (  # noqa: F401
+    PROJ_CONVERGED_STEP,
+    PROJ_F_NOISE,
+    PROJ_LINE_SEARCH_HALVINGS,
+    PROJ_MAX_ITER,
+    PROJ_MIN_SEEDS,
+    PROJ_SEEDS_PER_SPAN,
+    PROJ_STEP_TOL,
+    Projection,
+)
+from camkit.geometry.tessellate import (  # noqa: F401
+    TESS_DEGENERATE_AREA_REL,
+    TESS_MAX_ROUNDS,
+    TESS_MAX_VERTICES,
+    TESS_SAFETY,
+    TESS_SAMPLES_PER_SPAN,
+    Tessellation,
+)
 
 __all__ = [
     "Surface", "SurfaceDerivatives", "FundamentalForms", "PrincipalCurvatures",
