@@ -242,11 +242,13 @@ def _plan_one(ctx: RunContext, at, progress=False):
     apt_check = band.verify_polyline(tips, axes, curve, APT_CHECK_SAMPLES,
                                      len(res.check.fit_w) - 1, apt_limits)
     if not apt_check.ok:
+        missed = int(np.count_nonzero(~np.isfinite(apt_check.fit_h)))
+        unreached = f", {missed} design points not reached by the bottom face" if missed else ""
         raise InfeasibleError(
             f"pass {op.direction}={float(at):g}: the GOTO poly-line a machine follows breaks "
             f"the tolerances (gouge {apt_check.max_gouge:.3g}, collision "
-            f"{apt_check.max_collision:.3g}, deviation {apt_check.max_deviation:.3g}) although "
-            f"the motion's own checks passed; lower gouge_tolerance or report this case")
+            f"{apt_check.max_collision:.3g}, deviation {apt_check.max_deviation:.3g}{unreached}) "
+            f"although the motion's own checks passed; lower gouge_tolerance or report this case")
     times["post"] = time.perf_counter() - t
     return PassOutcome(res, x, tips, axes, apt_check, band.fcl_swept_bottom), times
 
