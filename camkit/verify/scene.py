@@ -74,6 +74,17 @@ def _offset(surface, side, tess, amount):
     return tess.vertices + amount * n
 
 
+def _faces_within(vertices, faces, points, reach):
+    """The faces ``(k, 3)`` that may come within ``reach`` of ``points``: those whose
+    centroid is within ``reach`` plus the face's size (largest centroid-to-vertex
+    distance) of a point, so every face with a point within ``reach`` is among them."""
+    v, f = vertices, faces
+    centre = (v[f[:, 0]] + v[f[:, 1]] + v[f[:, 2]]) / 3.0
+    size = np.max([np.linalg.norm(v[f[:, i]] - centre, axis=1) for i in range(3)], axis=0)
+    d, _ = cKDTree(np.asarray(points, dtype=float).reshape(-1, 3)).query(centre)
+    return f[d <= reach + size]
+
+
 def _bvh(vertices, faces):
     model = fcl.BVHModel()
     model.beginModel(len(vertices), len(faces))
@@ -252,11 +263,8 @@ class CollisionScene:
         """
         if self.has_gouge_mesh:
             return self.near(points, reach)
-        v, f = self.clear_vertices, self.clear_faces
-        centre = (v[f[:, 0]] + v[f[:, 1]] + v[f[:, 2]]) / 3.0
-        size = np.max([np.linalg.norm(v[f[:, i]] - centre, axis=1) for i in range(3)], axis=0)
-        d, _ = cKDTree(np.asarray(points, dtype=float).reshape(-1, 3)).query(centre)
-        near = f[d <= reach + size + 2.0 * self.clear_tolerance]
+        near = _faces_within(self.clear_vertices, self.clear_faces, points,
+                             reach + 2.0 * self.clear_tolerance)
         if len(near) == 0:
             return self
         uv = self.clear_uv[np.unique(near)]
@@ -283,11 +291,7 @@ class CollisionScene:
         """
         if not self.has_gouge_mesh:
             return self
-        v, f = self.gouge_vertices, self.gouge_faces
-        centre = (v[f[:, 0]] + v[f[:, 1]] + v[f[:, 2]]) / 3.0
-        size = np.max([np.linalg.norm(v[f[:, i]] - centre, axis=1) for i in range(3)], axis=0)
-        d, _ = cKDTree(np.asarray(points, dtype=float).reshape(-1, 3)).query(centre)
-        faces = f[d <= reach + size]
+        faces = _faces_within(self.gouge_vertices, self.gouge_faces, points, reach)
         used, inverse = np.unique(faces, return_inverse=True)
         band = CollisionScene(self.gouge_vertices[used], inverse.reshape(-1, 3).astype(np.int32),
                               self.clear_vertices, self.clear_faces, self.gouge_limit,
