@@ -23,12 +23,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from camkit.geometry import project as current_mod  # noqa: E402
+from camkit.geometry.nearest import point_tree  # noqa: E402
 from camkit.io.surface_file import load_model, load_surface  # noqa: E402
 
 
@@ -46,7 +46,7 @@ def workload(s, n, rng):
     P = s.evaluate(u, v) + rng.uniform(-0.3, 0.3, (n, 1)) * s.normal(u, v)
     gu, gv = np.linspace(u0, u1, 96), np.linspace(v0, v1, 96)
     G = s.evaluate_grid(gu, gv, order=0).point.reshape(-1, 3)
-    _, k = cKDTree(G).query(P)
+    _, k = point_tree(G).query(P)
     seed = np.stack([gu[k // 96], gv[k % 96]], axis=1)
     return P, seed
 

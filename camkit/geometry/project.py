@@ -109,7 +109,8 @@ class Projection:
     normal: np.ndarray | None = None
 
 
-def project(surface: Surface, points, uv_seed=None, normals: bool = False) -> Projection:
+def project(surface: Surface, points, uv_seed=None, normals: bool = False,
+            converged_step: float = PROJ_CONVERGED_STEP) -> Projection:
     """Closest points on the surface (within the parameter domain); see the module notes.
 
     Parameters
@@ -124,6 +125,12 @@ def project(surface: Surface, points, uv_seed=None, normals: bool = False) -> Pr
         (:attr:`Projection.normal`). ``Su x Sv`` of the last Newton evaluation is reused
         where it was made at the final parameters; degenerate points get the limit
         normal of :func:`camkit.geometry.differential.normal`.
+    converged_step : float
+        A Newton step below this fraction of the domain width is taken without a line
+        search and ends the iteration for that point (default
+        :data:`PROJ_CONVERGED_STEP`). Newton converges quadratically, so after a step
+        ``s`` the parameters are off by ``O(s^2)``; a caller that needs only distances
+        along the normal (second order in the foot point's error) may stop earlier.
 
     Returns
     -------
@@ -146,7 +153,7 @@ def project(surface: Surface, points, uv_seed=None, normals: bool = False) -> Pr
     hi = np.array([u1, v1])
     uv = np.clip(uv, lo, hi)
     nfields = 3 if normals else 1
-    final, have = _newton(surface, P, uv, lo, hi, nfields)
+    final, have = _newton(surface, P, uv, lo, hi, nfields, converged_step)
     miss = np.flatnonzero(~have)
     if miss.size == uv.shape[0]:
         final = surface._scattered_array(uv[:, 0], uv[:, 1], nfields // 2)
@@ -175,9 +182,11 @@ def seed_parameters(surface: Surface, P: np.ndarray) -> np.ndarray:
     """Parameters ``(n, 2)`` of the nearest sample of a seed grid to each point ``P (n, 3)``.
 
     The grid has ``max(PROJ_SEEDS_PER_SPAN * spans, PROJ_MIN_SEEDS)`` uniform samples per
-    direction plus every knot; the search is a ``scipy.spatial.cKDTree`` query.
+    direction plus every knot; the search is a k-d tree query (:func:`camkit.geometry.nearest.point_tree`).
     """
-    from scipy.spatial import cKDTree  # costly (about 0.5 s): only where a seed is needed
+    from camkit.geometry.nearest import (
+        point_tree,  # scipy.spatial is costly (about 0.5 s): only where a seed is needed
+    )
 
     (u0, u1), (v0, v1) = surface.domain
     bu, bv = surface._spans("u"), surface._spans("v")
@@ -186,7 +195,7 @@ def seed_parameters(surface: Surface, P: np.ndarray) -> np.ndarray:
     su = np.unique(np.concatenate([np.linspace(u0, u1, mu), bu]))
     sv = np.unique(np.concatenate([np.linspace(v0, v1, mv), bv]))
     G = surface.evaluate_grid(su, sv, order=0).point.reshape(-1, 3)
-    _, k = cKDTree(G).query(P)
+    _, k = point_tree(G).query(P)
     return np.stack([su[k // len(sv)], sv[k % len(sv)]], axis=1)
 
 
@@ -210,7 +219,8 @@ def _relative_move(new: np.ndarray, x: np.ndarray, width: np.ndarray) -> np.ndar
 
 
 def _newton(surface: Surface, P: np.ndarray, uv: np.ndarray, lo: np.ndarray,
-            hi: np.ndarray, nfields: int) -> tuple[np.ndarray, np.ndarray]:
+            hi: np.ndarray, nfields: int,
+            converged_step: float = PROJ_CONVERGED_STEP) -> tuple[np.ndarray, np.ndarray]:
     """Refine the parameters ``uv (n, 2)`` of the closest points to ``P (n, 3)`` in place.
 
     Active points are tracked by their indices ``idx``, parameters ``x`` and stacked
@@ -247,7 +257,7 @@ def _newton(surface: Surface, P: np.ndarray, uv: np.ndarray, lo: np.ndarray,
         new = np.clip(x + step, lo, hi)
         # converged: the (Newton) step is at the rounding level -> take it and stop
         # (the line search would only compare rounding noise of f)
-        tiny = _relative_move(new, x, width) <= PROJ_CONVERGED_STEP
+        tiny = _relative_move(new, x, width) <= converged_step
         rows = None                      # rows of D of the remaining points (None: all)
         if tiny.any():
             uv[idx[tiny]] = new[tiny]

@@ -373,7 +373,8 @@ class Surface:
         :func:`camkit.geometry.tessellate.tessellate`."""
         return tessellation.tessellate(self, chordal_tolerance, region)
 
-    def project(self, points, uv_seed=None, normals: bool = False) -> Projection:
+    def project(self, points, uv_seed=None, normals: bool = False,
+                converged_step: float = PROJ_CONVERGED_STEP) -> Projection:
         """Closest points on the surface ``(n, 3)`` -> :class:`Projection` (with the unit
         normals there if ``normals``); see :func:`camkit.geometry.project.project`."""
-        return projection.project(self, points, uv_seed, normals)
+        return projection.project(self, points, uv_seed, normals, converged_step)

@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
-from scipy.spatial import cKDTree
 
+from camkit.geometry.nearest import point_tree
 from camkit.options import OPERATION_DEFAULTS
 from camkit.progress import Progress
 
@@ -292,7 +292,7 @@ def analytic_deviation(points, normals, tips, axes, radius, length, band,
     axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
     if search_radius is None:
         search_radius = radius + 3.0 * band
-    tree = cKDTree(tips)
+    tree = point_tree(tips)
     lists = tree.query_ball_point(points, search_radius)
     counts = np.array([len(x) for x in lists])
     pi = np.repeat(np.arange(len(points)), counts)

@@ -18,8 +18,8 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
+from camkit.geometry.nearest import point_tree
 from camkit.io.atomic import atomic_write_bytes, atomic_write_text
 from camkit.progress import Progress
 
@@ -107,7 +107,7 @@ def pass_profiles(dmap, passes):
     out = [(np.full(len(p["tips"]), np.nan), np.full(len(p["tips"]), np.nan)) for p in passes]
     if len(sel) == 0:
         return out
-    _, j = cKDTree(tips).query(dmap.points[sel])
+    _, j = point_tree(tips).query(dmap.points[sel])
     for k, jj in zip(sel, j, strict=True):
         lo, hi = out[owner[jj]]
         d = dmap.deviation[k]

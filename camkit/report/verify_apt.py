@@ -12,9 +12,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from camkit.errors import InputError
+from camkit.geometry.nearest import point_tree
 from camkit.io.atomic import atomic_output_dir, atomic_write_text
 from camkit.io.surface_file import load_surface
 from camkit.options import OPERATION_DEFAULTS, comparison_band
@@ -101,7 +101,7 @@ def _worst_location(dmap, passes, moves=None):
     tips = np.concatenate([t for t, _ in passes])
     owner = np.concatenate([np.full(len(t), i) for i, (t, _) in enumerate(passes)])
     local = np.concatenate([np.arange(len(t)) for t, _ in passes])
-    _, j = cKDTree(tips).query(w["point"])
+    _, j = point_tree(tips).query(w["point"])
     w["pass"] = int(owner[j])
     w["goto_index"] = int(local[j])
     if moves is not None:
@@ -116,7 +116,7 @@ def _pose_gouge(dmap, tips, radius):
     bad = np.nonzero(np.nan_to_num(dmap.deviation) < -dmap.gouge_tolerance)[0]
     if len(bad) == 0:
         return g
-    tree = cKDTree(dmap.points[bad])
+    tree = point_tree(dmap.points[bad])
     for i, lst in enumerate(tree.query_ball_point(tips, radius * POSE_GOUGE_REACH)):
         if lst:
             g[i] = float(-dmap.deviation[bad[lst]].min())
@@ -295,7 +295,7 @@ def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=DE
             chk = r.check
             tips_x, _ = r.motion.tip_axis(np.asarray(chk.x, float))
             g = np.asarray(chk.checks.gouge, float)
-            _, j = cKDTree(tips_x).query(np.asarray(p.tips, float))
+            _, j = point_tree(tips_x).query(np.asarray(p.tips, float))
             v["pose_gouge"] = g[j]
             v["fit_h"] = (np.asarray(chk.fit_w, float), np.asarray(chk.fit_h, float))
         except Exception:  # noqa: BLE001

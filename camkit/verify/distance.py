@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from camkit.geometry.nearest import point_tree
 from camkit.geometry.surface import Surface
 
 __all__ = ["SurfaceDistance", "SEED_GRID"]
@@ -27,6 +28,12 @@ EDGE_TANGENTIAL_FRACTION = 1e-3
 EDGE_PARAM_FRACTION = 1e-9
 #: Samples along each of the four boundary curves (for cutters that straddle an edge).
 EDGE_SAMPLES = 2000
+#: The projections stop on a Newton step below this fraction of the domain (see
+#: :func:`camkit.geometry.project.project`). After such a step the foot point is off by
+#: ``O(1e-14)`` of the domain, and the signed distance along the normal is second order
+#: in that error: on the paper example's 221k cutter points the distances agree with
+#: those of the default 1e-12 to 3e-15, with 22 % fewer surface evaluations.
+DISTANCE_CONVERGED_STEP = 1e-7
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,7 +59,7 @@ class SurfaceDistance:
         sv = np.linspace(v0, v1, SEED_GRID)
         pts = self.surface.evaluate_grid(su, sv, order=0).point.reshape(-1, 3)
         uu, vv = np.meshgrid(su, sv, indexing="ij")
-        object.__setattr__(self, "_tree", cKDTree(pts))
+        object.__setattr__(self, "_tree", point_tree(pts))
         object.__setattr__(self, "_seed_uv", np.stack([uu.ravel(), vv.ravel()], axis=1))
         t = np.linspace(0.0, 1.0, EDGE_SAMPLES)
         eu, ev = u0 + t * (u1 - u0), v0 + t * (v1 - v0)
@@ -78,7 +85,8 @@ class SurfaceDistance:
         """
         p = np.asarray(points, dtype=float).reshape(-1, 3)
         _, k = self._tree.query(p)  # one thread: an interrupt must not leave scipy worker threads running
-        proj = self.surface.project(p, uv_seed=self._seed_uv[k], normals=True)
+        proj = self.surface.project(p, uv_seed=self._seed_uv[k], normals=True,
+                                    converged_step=DISTANCE_CONVERGED_STEP)
         uv = proj.uv
         normal = self.side * proj.normal
         offset = p - proj.point

@@ -36,6 +36,8 @@ import fcl
 import numpy as np
 from scipy.spatial import cKDTree
 
+from camkit.geometry.nearest import point_tree
+
 __all__ = ["CollisionScene", "HULL_CIRCLE_POINTS"]
 
 #: FCL finds support points of a ``Convex`` with up to this many vertices by a scan.
@@ -81,7 +83,7 @@ def _faces_within(vertices, faces, points, reach):
     v, f = vertices, faces
     centre = (v[f[:, 0]] + v[f[:, 1]] + v[f[:, 2]]) / 3.0
     size = np.max([np.linalg.norm(v[f[:, i]] - centre, axis=1) for i in range(3)], axis=0)
-    d, _ = cKDTree(np.asarray(points, dtype=float).reshape(-1, 3)).query(centre)
+    d, _ = point_tree(np.asarray(points, dtype=float).reshape(-1, 3)).query(centre)
     return f[d <= reach + size]
 
 
@@ -193,7 +195,7 @@ class CollisionScene:
         return self._lazy("_clear", lambda: _bvh(self.clear_vertices, self.clear_faces))
 
     def _point_tree(self) -> cKDTree:
-        return self._lazy("_points", lambda: cKDTree(self.surface_points))
+        return self._lazy("_points", lambda: point_tree(self.surface_points))
 
     @property
     def has_gouge_mesh(self) -> bool:
