@@ -165,7 +165,7 @@ class InterferenceChecker:
         step = max(1, CHECK_BLOCK_POINTS // k)
         for i in range(0, n, step):  # blocks of whole poses
             m = matrices[i:i + step]
-            world = np.einsum("nij,pj->npi", m[:, :3, :3], local) + m[:, None, :3, 3]
+            world = local @ m[:, :3, :3].transpose(0, 2, 1) + m[:, None, :3, 3]  # R p + t
             d, w = self.distance(world.reshape(-1, 3))
             sd[i:i + step], uv[i:i + step] = d.reshape(len(m), k), w.reshape(len(m), k, 2)
         return sd, uv

@@ -320,8 +320,9 @@ class CollisionScene:
     def _world(matrices, local_points):
         """``local_points (..., 3)`` placed by ``matrices (k, 4, 4)``: ``(k, ..., 3)``."""
         m = np.asarray(matrices, dtype=float)
-        return np.einsum("kij,...j->k...i", m[:, :3, :3], local_points) \
-            + m[:, :3, 3].reshape((len(m),) + (1,) * (np.ndim(local_points) - 1) + (3,))
+        local = np.asarray(local_points, dtype=float)
+        flat = local.reshape(-1, 3) @ m[:, :3, :3].transpose(0, 2, 1) + m[:, None, :3, 3]
+        return flat.reshape((len(m),) + local.shape)
 
     def _swept(self, start, end, local_points, target):
         """Per pose pair ``(start[k], end[k])``: does the hull of ``local_points`` at both hit?"""
