@@ -457,7 +457,7 @@ def write_outputs(config, outcomes, summary, out_dir, extra=None):
                                    float(c.tilt[k])) for k in range(len(c)))
         records.append(PassRecord(r.direction, r.at, r.motion, cls))
     with atomic_output_dir(out_dir) as tmp:
-        write_motion(tmp / "motion.json", records, config.cutter, config.units)
+        write_motion(tmp / "motion.json", records, config.cutter, config.units, nurbs=True)
         write_apt(tmp / "toolpath.apt", config.name, config.units, config.cutter.diameter,
                   [(o.tips, o.axes) for o in outcomes], config.output.feedrate,
                   config.output.rapid_clearance)

@@ -20,6 +20,7 @@ from camkit.errors import InputError, MotionError
 from camkit.io.atomic import atomic_write_text
 from camkit.io.files import read_user_text
 from camkit.io.pipeline_config import CutterSpec
+from camkit.motion.nurbs import RationalBSpline, trajectory_nurbs
 from camkit.motion.rational_motion import RationalMotion
 from camkit.options import CUTTER_TYPES, DIRECTIONS, UNITS
 
@@ -32,6 +33,9 @@ MAX_MOTION_BYTES = 512 * 1024 * 1024
 DQ_SIZE = 8
 _CL_VECTORS = (("tip", 3), ("axis", 3), ("cc", 3), ("cc_uv", 2))
 _CL_SCALARS = ("lead_deg", "tilt_deg")
+#: Height (model units) above the tip of the second tool-axis point whose exact trajectory
+#: ``passes[i].nurbs.axis_point`` holds: ``axis_point(x) - tip(x)`` is the unit tool axis.
+AXIS_POINT_HEIGHT = 1.0
 
 
 def _frozen_array(x, shape, name):
@@ -127,7 +131,12 @@ def _finite(x) -> float:
     return x
 
 
-def motion_to_dict(passes, cutter: CutterSpec, units: str) -> dict:
+def _nurbs_dict(c: RationalBSpline) -> dict:
+    return {"degree": int(c.degree), "knots": _floats(c.knots),
+            "control_points": _floats(c.control_points), "weights": _floats(c.weights)}
+
+
+def motion_to_dict(passes, cutter: CutterSpec, units: str, nurbs: bool = False) -> dict:
     """The JSON document of :func:`write_motion` as plain Python objects."""
     if units not in UNITS:
         raise ValueError(f"units must be one of {UNITS}, got {units!r}")
@@ -137,7 +146,7 @@ def motion_to_dict(passes, cutter: CutterSpec, units: str) -> dict:
         if len(rec.cl) != m.knots.size:
             raise ValueError(f"pass {i}: {len(rec.cl)} cutter locations for "
                              f"{m.knots.size} knots; cl[k] must be the location at knots[k]")
-        out_passes.append({
+        record = {
             "direction": rec.direction,
             "at": _finite(rec.at),
             "knots": _floats(m.knots),
@@ -145,7 +154,13 @@ def motion_to_dict(passes, cutter: CutterSpec, units: str) -> dict:
             "cl": [{"tip": _floats(c.tip), "axis": _floats(c.axis), "cc": _floats(c.cc),
                     "cc_uv": _floats(c.cc_uv), "lead_deg": _finite(c.lead_deg),
                     "tilt_deg": _finite(c.tilt_deg)} for c in rec.cl],
-        })
+        }
+        if nurbs:  # exact trajectories of the tip and of a point on the axis
+            record["nurbs"] = {
+                "axis_point_height": AXIS_POINT_HEIGHT,
+                "tip": _nurbs_dict(trajectory_nurbs(m, (0.0, 0.0, 0.0))),
+                "axis_point": _nurbs_dict(trajectory_nurbs(m, (0.0, 0.0, AXIS_POINT_HEIGHT)))}
+        out_passes.append(record)
     return {
         "format": FORMAT,
         "units": units,
@@ -181,7 +196,7 @@ def _is_leaf(obj) -> bool:
     return all(not isinstance(v, (dict, list)) or _is_numbers(v) for v in obj.values())
 
 
-def write_motion(path, passes, cutter: CutterSpec, units: str) -> Path:
+def write_motion(path, passes, cutter: CutterSpec, units: str, nurbs: bool = False) -> Path:
     """Write ``motion.json`` atomically.
 
     Parameters
@@ -192,6 +207,10 @@ def write_motion(path, passes, cutter: CutterSpec, units: str) -> Path:
         Or any object with ``radius`` and ``length`` (``type`` defaults to flat_end).
     units : str
         ``'mm'`` or ``'inch'``.
+    nurbs : bool
+        Also write each pass's exact tip and axis-point trajectories as NURBS curves
+        (``passes[i].nurbs``, :mod:`camkit.motion.nurbs`); ``camkit run`` does. The
+        motion must be regular (:meth:`RationalMotion.check_weights`).
 
     Returns
     -------
@@ -201,8 +220,10 @@ def write_motion(path, passes, cutter: CutterSpec, units: str) -> Path:
     ------
     ValueError
         For non-finite numbers or a pass whose ``cl`` does not match its knots.
+    MotionError
+        With ``nurbs``, for a motion whose weight vanishes somewhere.
     """
-    text = _dump(motion_to_dict(passes, cutter, units)) + "\n"
+    text = _dump(motion_to_dict(passes, cutter, units, nurbs)) + "\n"
     return atomic_write_text(path, text)
 
 
