@@ -37,17 +37,14 @@ Notes
 """
 from __future__ import annotations
 
-import difflib
 import math
 import os
-import re
 from dataclasses import MISSING, dataclass, fields
 from pathlib import Path
 
-import yaml
-
 from camkit.errors import InputError
 from camkit.io.files import read_user_text
+from camkit.io.yaml_checks import Ctx, compose, describe, is_number
 from camkit.options import (
     CUTTER_TYPES,
     DEFAULT_OUTPUT_ROOT,
@@ -171,226 +168,9 @@ _TOP = _defaults(PipelineConfig)
 
 
 # ----------------------------------------------------------------------------------------
-# YAML with line numbers
-# ----------------------------------------------------------------------------------------
-class _Loader(yaml.SafeLoader):
-    """Safe loader that also reads ``1e-3`` / ``2E5`` (no dot) as floats."""
-
-
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"))
-
-
-def _compose(text: str, src: str):
-    """Parse ``text``; return ``(data, lines)`` with ``lines[key_path] = line``."""
-    loader = None
-    try:
-        loader = _Loader(text)
-        node = loader.get_single_node()
-        if node is None:
-            return None, {}
-        lines: dict[str, int] = {}
-        _collect_lines(node, "", lines, src, set())
-        data = loader.construct_document(node)
-    except yaml.MarkedYAMLError as e:
-        mark = e.problem_mark or e.context_mark
-        line = mark.line + 1 if mark is not None else None
-        what = " ".join(str(x) for x in (e.context, e.problem) if x)
-        raise InputError(f"not valid YAML: {what}", source=src, line=line) from None
-    except yaml.YAMLError as e:
-        raise InputError(f"not valid YAML: {str(e).splitlines()[0]}", source=src) from None
-    finally:
-        if loader is not None:
-            loader.dispose()
-    return data, lines
-
-
-def _collect_lines(node, path: str, lines: dict, src: str, visited: set) -> None:
-    """Record the line of every key path; aliased nodes are walked once (no blow-up)."""
-    lines.setdefault(path, node.start_mark.line + 1)
-    if id(node) in visited:
-        return
-    visited.add(id(node))
-    if isinstance(node, yaml.MappingNode):
-        seen = set()
-        for knode, vnode in node.value:
-            if knode.tag == "tag:yaml.org,2002:merge":
-                _collect_lines(vnode, path, lines, src, visited)
-                continue
-            key = str(knode.value)
-            sub = f"{path}.{key}" if path else key
-            if key in seen:
-                raise InputError("duplicate key", source=src, key=sub,
-                                 line=knode.start_mark.line + 1)
-            seen.add(key)
-            lines[sub] = knode.start_mark.line + 1
-            _collect_lines(vnode, sub, lines, src, visited)
-    elif isinstance(node, yaml.SequenceNode):
-        for i, item in enumerate(node.value):
-            sub = f"{path}[{i}]"
-            lines[sub] = item.start_mark.line + 1
-            _collect_lines(item, sub, lines, src, visited)
-
-
-# ----------------------------------------------------------------------------------------
-# validation helpers
-# ----------------------------------------------------------------------------------------
-def _describe(x) -> str:
-    if x is None:
-        return "nothing (null)"
-    if isinstance(x, bool):
-        return f"boolean {x!r}"
-    if isinstance(x, str):
-        s = x if len(x) <= 40 else x[:37] + "..."
-        return f"string {s!r}"
-    if isinstance(x, dict):
-        return "a mapping"
-    if isinstance(x, list):
-        return "a list"
-    return f"{type(x).__name__} {x!r}"
-
-
-def _is_number(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-
-def _choices(allowed) -> str:
-    return ", ".join(f"'{a}'" for a in allowed)
-
-
-class _Ctx:
-    """Error factory bound to one source file and its line table."""
-
-    def __init__(self, source: str, lines: dict):
-        self.source = source
-        self.lines = lines
-
-    def line(self, key: str):
-        k = key
-        while k:  # fall back to the nearest enclosing key that has a line
-            if k in self.lines:
-                return self.lines[k]
-            cut = max(k.rfind("."), k.rfind("["))
-            k = k[:cut] if cut > 0 else ""
-        return self.lines.get("")
-
-    def error(self, key: str, message: str) -> InputError:
-        return InputError(message, source=self.source, key=key or None,
-                          line=self.line(key) if key else self.lines.get(""))
-
-    # -- structure -------------------------------------------------------------------
-    def mapping(self, data, key: str, allowed) -> dict:
-        if data is None:
-            return {}
-        if not isinstance(data, dict):
-            what = "the file" if not key else "section"
-            raise self.error(key, f"{what} must be a mapping with keys {', '.join(allowed)}, "
-                                  f"got {_describe(data)}")
-        for k in data:
-            if not isinstance(k, str) or k not in allowed:
-                sub = f"{key}.{k}" if key else str(k)
-                m = difflib.get_close_matches(str(k), list(allowed), n=1, cutoff=0.6)
-                hint = f"did you mean '{m[0]}'? " if m else ""
-                raise self.error(sub, f"unknown key; {hint}allowed: {', '.join(allowed)}")
-        return data
-
-    @staticmethod
-    def join(section: str, key: str) -> str:
-        return f"{section}.{key}" if section else key
-
-    def required(self, data: dict, section: str, key: str):
-        if key not in data or data[key] is None:
-            path = self.join(section, key)
-            raise self.error(path, "a value is required" if key in data
-                             else "required key is missing")
-        return data[key]
-
-    # -- scalars ---------------------------------------------------------------------
-    def number(self, data: dict, section: str, key: str, default=None, *, required=False,
-               low=None, low_open=False, high=None, high_open=False) -> float:
-        path = self.join(section, key)
-        if required:
-            value = self.required(data, section, key)
-        else:
-            value = data.get(key, default)
-            if value is None:
-                raise self.error(path, "a number is required, got nothing (null)")
-        if not _is_number(value):
-            raise self.error(path, f"expected a number, got {_describe(value)}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise self.error(path, f"must be a finite number, got {value!r}")
-        lo_ok = low is None or (value > low if low_open else value >= low)
-        hi_ok = high is None or (value < high if high_open else value <= high)
-        if not (lo_ok and hi_ok):
-            raise self.error(path, f"{_num(value)} is out of range; allowed: "
-                                   f"{_interval(low, low_open, high, high_open)}")
-        return value
-
-    def integer(self, data: dict, section: str, key: str, default: int, *, low: int,
-                high: int) -> int:
-        path = self.join(section, key)
-        value = data.get(key, default)
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        if not isinstance(value, int) or isinstance(value, bool):
-            raise self.error(path, f"expected an integer, got {_describe(value)}")
-        if not low <= value <= high:
-            raise self.error(path, f"{value} is out of range; allowed: integers "
-                                   f"{low} to {high}")
-        return value
-
-    def boolean(self, data: dict, section: str, key: str, default: bool) -> bool:
-        value = data.get(key, default)
-        if not isinstance(value, bool):
-            raise self.error(self.join(section, key),
-                             f"expected true or false, got {_describe(value)}")
-        return value
-
-    def choice(self, data: dict, section: str, key: str, default: str, allowed,
-               aliases=None) -> str:
-        path = self.join(section, key)
-        value = data.get(key, default)
-        if not isinstance(value, str):
-            raise self.error(path, f"expected one of {_choices(allowed)}, "
-                                   f"got {_describe(value)}")
-        value = (aliases or {}).get(value, value)
-        if value not in allowed:
-            m = difflib.get_close_matches(value, list(allowed), n=1, cutoff=0.6)
-            hint = f" (did you mean '{m[0]}'?)" if m else ""
-            raise self.error(path, f"'{value}' is not allowed{hint}; allowed: "
-                                   f"{_choices(allowed)}")
-        return value
-
-    def string(self, data: dict, section: str, key: str, default=None, *,
-               required=False) -> str:
-        path = self.join(section, key)
-        value = self.required(data, section, key) if required else data.get(key, default)
-        if not isinstance(value, str):
-            raise self.error(path, f"expected a string, got {_describe(value)}")
-        if not value.strip() or "\n" in value or "\r" in value:
-            raise self.error(path, "must be a non-empty, single-line string")
-        return value
-
-
-def _num(x: float) -> str:
-    return f"{x:g}"
-
-
-def _interval(low, low_open, high, high_open) -> str:
-    if high is None:
-        return f"{'>' if low_open else '>='} {_num(low)}"
-    if low is None:
-        return f"{'<' if high_open else '<='} {_num(high)}"
-    return f"{'(' if low_open else '['}{_num(low)}, {_num(high)}{')' if high_open else ']'}"
-
-
-# ----------------------------------------------------------------------------------------
 # sections
 # ----------------------------------------------------------------------------------------
-def _cutter(ctx: _Ctx, data) -> CutterSpec:
+def _cutter(ctx: Ctx, data) -> CutterSpec:
     sec = "cutter"
     if data is None:
         raise ctx.error(sec, "required section is missing or empty; it needs radius and "
@@ -402,7 +182,7 @@ def _cutter(ctx: _Ctx, data) -> CutterSpec:
         length=ctx.number(d, sec, "length", required=True, low=0.0, low_open=True))
 
 
-def _passes(ctx: _Ctx, d: dict) -> tuple[float, ...]:
+def _passes(ctx: Ctx, d: dict) -> tuple[float, ...]:
     sec, path = "operation", "operation.passes"
     raw = ctx.required(d, sec, "passes")
     items = raw if isinstance(raw, list) else [raw]
@@ -414,15 +194,15 @@ def _passes(ctx: _Ctx, d: dict) -> tuple[float, ...]:
     out = []
     for i, x in enumerate(items):
         key = f"{path}[{i}]" if isinstance(raw, list) else path
-        if not _is_number(x):
-            raise ctx.error(key, f"expected a number, got {_describe(x)}")
+        if not is_number(x):
+            raise ctx.error(key, f"expected a number, got {describe(x)}")
         if not math.isfinite(float(x)):
             raise ctx.error(key, f"must be a finite number, got {float(x)!r}")
         out.append(float(x))
     return tuple(out)
 
 
-def _operation(ctx: _Ctx, data) -> OperationSpec:
+def _operation(ctx: Ctx, data) -> OperationSpec:
     sec = "operation"
     if data is None:
         raise ctx.error(sec, "required section is missing or empty; it needs passes")
@@ -468,7 +248,7 @@ def _operation(ctx: _Ctx, data) -> OperationSpec:
                  ctx.integer(d, sec, "workers", 1, low=1, high=MAX_WORKERS)))
 
 
-def _output(ctx: _Ctx, data, name: str, base_dir: Path, out_dir) -> OutputSpec:
+def _output(ctx: Ctx, data, name: str, base_dir: Path, out_dir) -> OutputSpec:
     sec = "output"
     d = ctx.mapping(data, sec, OUTPUT_KEYS)
     if out_dir is not None:
@@ -498,7 +278,7 @@ def _normpath(p: Path) -> str:
     return os.path.normpath(str(p))
 
 
-def _surface(ctx: _Ctx, d: dict, base_dir: Path) -> tuple[Path, str | None]:
+def _surface(ctx: Ctx, d: dict, base_dir: Path) -> tuple[Path, str | None]:
     text = ctx.string(d, "", "surface", required=True)
     patch = None
     if "#" in text:
@@ -516,7 +296,7 @@ def _surface(ctx: _Ctx, d: dict, base_dir: Path) -> tuple[Path, str | None]:
     return path, patch
 
 
-def _build(data, ctx: _Ctx, base_dir: Path, out_dir, stem: str,
+def _build(data, ctx: Ctx, base_dir: Path, out_dir, stem: str,
            source: Path) -> PipelineConfig:
     if data is None:
         raise InputError(f"empty pipeline file; expected a mapping with keys "
@@ -559,9 +339,9 @@ def load_pipeline(path, out_dir=None) -> PipelineConfig:
     path = Path(path)
     src = str(path)
     text = read_user_text(path, "pipeline", MAX_PIPELINE_BYTES)
-    data, lines = _compose(text, src)
+    data, lines = compose(text, src)
     base_dir = Path(_normpath(path.resolve().parent))
-    return _build(data, _Ctx(src, lines), base_dir, out_dir, path.stem,
+    return _build(data, Ctx(src, lines), base_dir, out_dir, path.stem,
                   Path(os.path.abspath(path)))
 
 
@@ -588,4 +368,4 @@ def pipeline_from_dict(data, source: str = "<dict>", base_dir=None,
     base = Path(_normpath(base if base.is_absolute() else Path.cwd() / base))
     source = str(source)
     stem = Path(source).stem if source and not source.startswith("<") else "pipeline"
-    return _build(data, _Ctx(source, {}), base, out_dir, stem, Path(source))
+    return _build(data, Ctx(source, {}), base, out_dir, stem, Path(source))
