@@ -9,7 +9,7 @@ from __future__ import annotations
 __all__ = [
     "UNITS", "SURFACE_UNITS", "UNIT_ALIASES", "CUTTER_TYPES", "STRATEGIES", "DIRECTIONS",
     "TOOL_SIDES", "ORIENTATIONS", "ON_INFEASIBLE", "END_CONDITIONS", "SURFACE_TYPES",
-    "OPERATION_DEFAULTS", "OUTPUT_DEFAULTS", "DEFAULT_UNITS", "DEFAULT_OUTPUT_ROOT",
+    "KINEMATICS", "GCODE_DIALECTS", "MACHINE_DEFAULTS", "OPERATION_DEFAULTS", "OUTPUT_DEFAULTS", "DEFAULT_UNITS", "DEFAULT_OUTPUT_ROOT",
     "comparison_band",
 ]
 
@@ -34,6 +34,12 @@ ON_INFEASIBLE = ("error", "skip")
 #: End conditions of the C2 cubic interpolation of the poses.
 END_CONDITIONS = ("bessel", "natural")
 SURFACE_TYPES = ("bezier", "bspline", "nurbs")
+#: Machine geometries, with LinuxCNC's kinematics names (:mod:`camkit.machine.kinematics`).
+KINEMATICS = ("xyzac-trt", "xyzbc-trt", "5axiskins")
+#: G-code dialects of ``output.gcode`` (:mod:`camkit.post.gcode`): ``linuxcnc`` joint
+#: coordinates for a controller without TCP; ``linuxcnc-tcp`` work coordinates with
+#: LinuxCNC's TCP kinematics; ``fanuc-tcp`` work coordinates under G43.4.
+GCODE_DIALECTS = ("linuxcnc", "linuxcnc-tcp", "fanuc-tcp")
 
 # --------------------------------------------------------------------------- defaults
 DEFAULT_UNITS = "mm"
@@ -71,6 +77,13 @@ OUTPUT_DEFAULTS = {
     "report": False,
     "feedrate": 1000.0,
     "rapid_clearance": 5.0,
+}
+
+#: Defaults of the optional ``machine`` keys: lengths in model units, speed in deg/min.
+MACHINE_DEFAULTS = {
+    "rot_point": (0.0, 0.0, 0.0),
+    "offset": (0.0, 0.0, 0.0),
+    "max_rotary_speed": 3600.0,
 }
 
 #: The stock-vs-design comparison band is ``max(BAND_TOLERANCES * tolerance,
