@@ -31,8 +31,11 @@ from camkit.io.atomic import atomic_output_dir
 from camkit.io.motion_file import CutterLocation, PassRecord, write_motion
 from camkit.io.pipeline_config import PipelineConfig, load_pipeline, pipeline_from_dict
 from camkit.io.surface_file import load_surface
+from camkit.machine.post import check_rapids, machine_summary, program_passes
+from camkit.machine.program import MODELS, MachinePass, machine_pass
 from camkit.motion.linear import interpolate_tip_axis, machine_samples, pose_matrices
 from camkit.post.apt import write_apt
+from camkit.post.gcode import write_gcode
 from camkit.report.verify_apt import report_run
 from camkit.toolpath.frames import PassCurve
 from camkit.toolpath.interpolation import RationalInterpolation
@@ -69,6 +72,8 @@ class PassOutcome:
     fcl_swept_bottom : bool
         Whether FCL tested the swept bottom between samples (False when the gouge limit
         would need a finer mesh than the scene builds; the exact checks still run).
+    machine : MachinePass or None
+        The pass as the machine's blocks (``output.gcode``), verified as it moves.
     """
 
     result: PassResult
@@ -77,6 +82,7 @@ class PassOutcome:
     axes: np.ndarray
     apt_check: MotionCheck
     fcl_swept_bottom: bool
+    machine: MachinePass | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -249,8 +255,13 @@ def _plan_one(ctx: RunContext, at, progress=False):
             f"the tolerances (gouge {apt_check.max_gouge:.3g}, collision "
             f"{apt_check.max_collision:.3g}, deviation {apt_check.max_deviation:.3g}{unreached}) "
             f"although the motion's own checks passed; lower gouge_tolerance or report this case")
+    mp = None
+    if ctx.config.output.gcode is not None:
+        mp = machine_pass(ctx.config.machine, ctx.config.output.gcode, res.motion, x, band, curve,
+                          ctx.apt_tol, apt_limits, APT_CHECK_SAMPLES, len(res.check.fit_w) - 1,
+                          label=f"pass {op.direction}={float(at):g}")
     times["post"] = time.perf_counter() - t
-    return PassOutcome(res, x, tips, axes, apt_check, band.fcl_swept_bottom), times
+    return PassOutcome(res, x, tips, axes, apt_check, band.fcl_swept_bottom, mp), times
 
 
 #: Per worker process: the context of the config it planned last (FCL objects cannot be
@@ -281,6 +292,10 @@ class Plan:
         Wall-clock time per stage.
     links : dict
         The checks of the non-cutting moves (see :func:`_check_links`).
+    program : tuple of GcodePass
+        The machine program's passes (``output.gcode``; empty without).
+    machine : dict or None
+        Its ``summary.json`` record (:func:`camkit.machine.post.machine_summary`).
     """
 
     surface: Surface
@@ -288,6 +303,8 @@ class Plan:
     skipped: tuple[dict, ...]
     stages: _Stages
     links: dict
+    program: tuple = ()
+    machine: dict | None = None
 
 
 def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
@@ -335,11 +352,18 @@ def _plan_with(ctx: RunContext, executor, progress, stages: _Stages) -> Plan:
         (outcomes if isinstance(item, PassOutcome) else skipped).append(item)
     if outcomes:
         t = time.perf_counter()
-        links = _check_links(outcomes, ctx.verifier, config.output.rapid_clearance,
-                             Limits(deviation=op.tolerance, gouge=op.gouge_tolerance))
+        limits = Limits(deviation=op.tolerance, gouge=op.gouge_tolerance)
+        links = _check_links(outcomes, ctx.verifier, config.output.rapid_clearance, limits)
+        program, machine = (), None
+        if config.output.gcode is not None:
+            m, dialect = config.machine, config.output.gcode
+            program = tuple(program_passes(outcomes, m, config.output.rapid_clearance))
+            rapids = check_rapids(program, m, MODELS[dialect], ctx.verifier, limits,
+                                  PASS_REACH * ctx.verifier.cutter.radius)
+            machine = machine_summary(program, outcomes, m, dialect, config.output.feedrate, rapids)
         stages.add("post", t)
-    else:
-        links = {"moves": 0, "samples": 0, "max_intrusion": 0.0}
+        return Plan(ctx.surface, tuple(outcomes), tuple(skipped), stages, links, program, machine)
+    links = {"moves": 0, "samples": 0, "max_intrusion": 0.0}
     return Plan(ctx.surface, tuple(outcomes), tuple(skipped), stages, links)
 
 
@@ -413,10 +437,12 @@ def _pass_summary(o: PassOutcome):
     }
 
 
-def summarise(config: PipelineConfig, outcomes, skipped, stages: _Stages, links: dict) -> dict:
-    """The ``summary.json`` document (FORMATS.md section 7)."""
+def summarise(config: PipelineConfig, outcomes, skipped, stages: _Stages, links: dict,
+              machine: dict | None = None) -> dict:
+    """The ``summary.json`` document (FORMATS.md section 7; ``machine`` with
+    ``output.gcode``)."""
     op = config.operation
-    return {
+    doc = {
         "format": "camkit.summary/1",
         "name": config.name,
         "camkit_version": __version__,
@@ -429,6 +455,9 @@ def summarise(config: PipelineConfig, outcomes, skipped, stages: _Stages, links:
         "timings_s": stages.as_dict(),
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
+    if machine is not None:
+        doc["machine"] = machine
+    return doc
 
 
 def _cl_csv(outcomes):
@@ -443,7 +472,25 @@ def _cl_csv(outcomes):
     return "\n".join(rows) + "\n"
 
 
-def write_outputs(config, outcomes, summary, out_dir, extra=None):
+def _gcode_header(config: PipelineConfig, apt_share: float) -> list[str]:
+    m, op, c = config.machine, config.operation, config.cutter
+    geo = (f"pivot_length {m.pivot_length:g}" if m.kinematics == "5axiskins" else
+           f"rot_point {' '.join(f'{v:g}' for v in m.rot_point)}, offset "
+           f"{' '.join(f'{v:g}' for v in m.offset)}")
+    coords = ("joint coordinates for a controller without TCP" if config.output.gcode == "linuxcnc"
+              else "work coordinates of the tool tip, TCP on")
+    return [f"camkit {__version__}, G-code {config.output.gcode}",
+            f"machine: {m.kinematics}, {geo}, max rotary speed {m.max_rotary_speed:g} deg/min",
+            f"{coords}; the controlled point is the tool tip",
+            f"tool: T1 flat-end cutter, radius {c.radius:g}, length {c.length:g} {config.units}; "
+            f"its length offset is the controller's (H1)",
+            f"tolerances: surface {op.tolerance:g}, gouge {op.gouge_tolerance:g}, "
+            f"interpolation share {apt_share:g} {config.units}; feed {config.output.feedrate:g} "
+            f"{config.units}/min, G93 inverse time on cutting moves",
+            "the first rapid starts where the machine stands: start above the part"]
+
+
+def write_outputs(config, outcomes, summary, out_dir, extra=None, program=()):
     """Write all outputs of a run atomically into ``out_dir``.
 
     ``extra(tmp_dir)``, if given, writes more files (the report) into the same temporary
@@ -462,6 +509,10 @@ def write_outputs(config, outcomes, summary, out_dir, extra=None):
                   [(o.tips, o.axes) for o in outcomes], config.output.feedrate,
                   config.output.rapid_clearance)
         (tmp / "cl.csv").write_text(_cl_csv(outcomes))
+        if program:
+            header = _gcode_header(config, APT_FRACTION * config.operation.gouge_tolerance)
+            write_gcode(tmp / "toolpath.ngc", config.output.gcode, config.name, config.units,
+                        config.machine, header, program, config.output.feedrate)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
         if extra is not None:
             extra(tmp)
@@ -496,7 +547,8 @@ def run(pipeline, out_dir=None, progress=False, write=True, executor=None):
         raise InfeasibleError("no pass could be machined safely: "
                               + "; ".join(s["reason"] for s in planned.skipped))
     target = Path(config.output.dir)
-    summary = summarise(config, outcomes, planned.skipped, planned.stages, planned.links)
+    summary = summarise(config, outcomes, planned.skipped, planned.stages, planned.links,
+                        planned.machine)
     result = RunResult(config, planned.surface, outcomes, planned.skipped, summary,
                        target if write else None)
     if write:
@@ -506,5 +558,5 @@ def run(pipeline, out_dir=None, progress=False, write=True, executor=None):
                 _say(progress, "simulating material removal and writing the report")
                 report_run(result, out_dir=tmp, progress=progress)
 
-        write_outputs(config, outcomes, summary, target, extra=report)
+        write_outputs(config, outcomes, summary, target, extra=report, program=planned.program)
     return result

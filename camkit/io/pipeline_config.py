@@ -22,7 +22,10 @@ Keys (``*`` = required)::
                     smooth_postures bool; workers int in [1, 1024] (default: the
                     machine's cores; 1 plans in this process)
     output:         dir (relative to the pipeline file; default out/<name>);
-                    report bool; feedrate > 0; rapid_clearance > 0 (model units)
+                    report bool; feedrate > 0; rapid_clearance > 0 (model units);
+                    gcode linuxcnc|linuxcnc-tcp|fanuc-tcp (needs machine)
+    machine:        see camkit.io.machine_config (kinematics*, rot_point, offset,
+                    pivot_length, limits, max_rotary_speed)
 
 Notes
 -----
@@ -44,13 +47,17 @@ from pathlib import Path
 
 from camkit.errors import InputError
 from camkit.io.files import read_user_text
+from camkit.io.machine_config import parse_machine
 from camkit.io.yaml_checks import Ctx, compose, describe, is_number
+from camkit.machine.kinematics import Machine
 from camkit.options import (
     CUTTER_TYPES,
     DEFAULT_OUTPUT_ROOT,
     DEFAULT_UNITS,
     DIRECTIONS,
     END_CONDITIONS,
+    GCODE_DIALECTS,
+    KINEMATICS,
     ON_INFEASIBLE,
     OPERATION_DEFAULTS,
     ORIENTATIONS,
@@ -77,14 +84,14 @@ MAX_WORKERS = 1024
 MAX_PASSES = 100_000
 
 
-TOP_KEYS = ("name", "units", "surface", "cutter", "operation", "output")
+TOP_KEYS = ("name", "units", "surface", "cutter", "operation", "output", "machine")
 CUTTER_KEYS = ("type", "radius", "length")
 OPERATION_KEYS = ("strategy", "direction", "passes", "cc_tolerance", "tolerance",
                   "gouge_tolerance", "lead", "tilt", "max_lead", "max_tilt", "lead_step",
                   "tilt_step", "tool_side", "orientation", "max_iterations",
                   "samples_per_segment", "on_infeasible", "end_condition",
                   "smooth_postures", "workers")
-OUTPUT_KEYS = ("dir", "report", "feedrate", "rapid_clearance")
+OUTPUT_KEYS = ("dir", "report", "feedrate", "rapid_clearance", "gcode")
 
 
 # ----------------------------------------------------------------------------------------
@@ -137,6 +144,8 @@ class OutputSpec:
     report: bool = OUTPUT_DEFAULTS["report"]
     feedrate: float = OUTPUT_DEFAULTS["feedrate"]
     rapid_clearance: float = OUTPUT_DEFAULTS["rapid_clearance"]
+    #: G-code dialect of ``toolpath.ngc`` (None: no G-code; needs a ``machine``)
+    gcode: str | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -154,6 +163,7 @@ class PipelineConfig:
     output: OutputSpec
     source: Path
     units: str = DEFAULT_UNITS
+    machine: Machine | None = None
 
 
 def _defaults(cls) -> dict:
@@ -271,7 +281,8 @@ def _output(ctx: Ctx, data, name: str, base_dir: Path, out_dir) -> OutputSpec:
         dir=directory,
         report=ctx.boolean(d, sec, "report", _OUT["report"]),
         feedrate=ctx.number(d, sec, "feedrate", _OUT["feedrate"], **pos),
-        rapid_clearance=ctx.number(d, sec, "rapid_clearance", _OUT["rapid_clearance"], **pos))
+        rapid_clearance=ctx.number(d, sec, "rapid_clearance", _OUT["rapid_clearance"], **pos),
+        gcode=None if d.get("gcode") is None else ctx.choice(d, sec, "gcode", "", GCODE_DIALECTS))
 
 
 def _normpath(p: Path) -> str:
@@ -308,9 +319,13 @@ def _build(data, ctx: Ctx, base_dir: Path, out_dir, stem: str,
     cutter = _cutter(ctx, d.get("cutter"))
     operation = _operation(ctx, d.get("operation"))
     output = _output(ctx, d.get("output"), name, base_dir, out_dir)
+    machine = parse_machine(ctx, d.get("machine"))
+    if output.gcode is not None and machine is None:
+        raise ctx.error("output.gcode", f"gcode: {output.gcode} needs a machine section "
+                                        f"(machine.kinematics: one of {', '.join(KINEMATICS)})")
     return PipelineConfig(name=name, surface=surface, patch=patch, cutter=cutter,
                           operation=operation, output=output, source=source,
-                          units=units)
+                          units=units, machine=machine)
 
 
 # ----------------------------------------------------------------------------------------

@@ -29,7 +29,7 @@ from camkit.verify.interference import PoseChecks
 if TYPE_CHECKING:  # the verifier calls these functions with itself
     from camkit.verify.verifier import Verifier
 
-__all__ = ["Limits", "MotionCheck", "verify_motion", "verify_polyline", "check_poses",
+__all__ = ["Limits", "MotionCheck", "verify_motion", "verify_polyline", "verify_path", "check_poses",
            "confirm", "sample_parameters", "REFINE_DEPTH", "FIT_SPACING"]
 
 #: Bisections of an interval that FCL flags but whose end samples pass.
@@ -256,13 +256,39 @@ def verify_polyline(verifier: Verifier, tips, axes, curve, limits: Limits,
     MotionCheck
         ``x`` is the poly-line parameter (GOTO index plus fraction).
     """
-    radius = verifier.cutter.radius
-
     def pose_at(si):
         k = np.clip(np.floor(si).astype(int), 0, len(tips) - 2)
         tt, aa = interpolate_tip_axis(tips[k], axes[k], tips[k + 1], axes[k + 1], si - k)
         return pose_matrices(tt, aa)
 
+    return verify_path(verifier, pose_at, tips, curve, limits, samples_per_move, fitness_samples)
+
+
+def verify_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, samples_per_move,
+                fitness_samples):
+    """Check a machine's path of moves between blocks, whatever it interpolates.
+
+    Parameters
+    ----------
+    verifier : Verifier
+    pose_at : callable
+        ``(k,) -> (k, 4, 4)``: the cutter pose at path parameters ``s`` (block index plus
+        fraction, ``0 <= s <= m - 1``), as the machine moves (poly-line, joint-linear, ...).
+    tips : (m, 3) ndarray
+        Tool tips at the blocks (they set the density of the fitness samples).
+    curve : PassCurve
+    limits : Limits
+    samples_per_move : int
+        Pose samples per move.
+    fitness_samples : int
+        Fitness samples along the whole pass curve.
+
+    Returns
+    -------
+    MotionCheck
+        ``x`` is the path parameter.
+    """
+    radius = verifier.cutter.radius
     s = sample_parameters(np.arange(len(tips), dtype=float), samples_per_move)
     x, checks, flags = check_poses(verifier, pose_at, s, limits)
     w = np.linspace(*curve.domain, fitness_samples + 1)

@@ -170,6 +170,13 @@ class Verifier:
         return mc.verify_polyline(self, tips, axes, curve, limits or self.limits,
                                   samples_per_move, fitness_samples)
 
+    def verify_path(self, pose_at, tips, curve: PassCurve, samples_per_move: int,
+                    fitness_samples: int, limits: Limits | None = None) -> MotionCheck:
+        """Check a machine's path of moves between blocks as it interpolates them
+        (:func:`camkit.verify.motion_check.verify_path`)."""
+        return mc.verify_path(self, pose_at, tips, curve, limits or self.limits,
+                              samples_per_move, fitness_samples)
+
     def confirm(self, motion: RationalMotion, curve: PassCurve, check: MotionCheck,
                 tolerance: float) -> MotionCheck:
         """Re-check a passing motion at the parameters it will be written at (its GOTOs,
