@@ -100,6 +100,8 @@ class RunResult:
         The ``summary.json`` document.
     out_dir : Path or None
         Where the outputs were written (None with ``write=False``).
+    program : tuple of GcodePass
+        The passes of ``toolpath.ngc`` (``output.gcode``; empty without).
     """
 
     config: PipelineConfig
@@ -108,6 +110,7 @@ class RunResult:
     skipped: tuple[dict, ...]
     summary: dict
     out_dir: Path | None
+    program: tuple = ()
 
     @property
     def motions(self):
@@ -550,7 +553,7 @@ def run(pipeline, out_dir=None, progress=False, write=True, executor=None):
     summary = summarise(config, outcomes, planned.skipped, planned.stages, planned.links,
                         planned.machine)
     result = RunResult(config, planned.surface, outcomes, planned.skipped, summary,
-                       target if write else None)
+                       target if write else None, planned.program)
     if write:
         report = None
         if config.output.report:

@@ -277,6 +277,34 @@ def _fig_pass(p, prof, tol):
     return _png(fig)
 
 
+def _fig_joints(m):
+    """Rotary joints over machining time: the tilt and C angles and their speeds, with the
+    machine's limits drawn (``m``: :func:`camkit.report.verify_apt.joint_view`)."""
+    import matplotlib.pyplot as plt
+
+    t = m["time_min"]
+    fig, axs = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
+    for col, name in enumerate(m["axes"]):
+        q = m["angles"][:, col]
+        ax = axs[0, col]
+        ax.plot(t, q, lw=1)
+        lim = m["limits"].get(name)
+        if lim is not None:
+            for v in lim:
+                ax.axhline(v, color="r", ls="--", lw=1)
+        ax.set_ylabel(f"{name.upper()} (deg)")
+        sp = axs[1, col]
+        dt = np.diff(t)
+        speed = np.divide(np.diff(q), dt, out=np.zeros(len(dt)), where=dt > 0)
+        sp.step(t[1:], np.abs(speed), where="pre", lw=1)
+        sp.axhline(m["max_rotary_speed"], color="r", ls="--", lw=1)
+        sp.set_ylabel(f"|d{name.upper()}/dt| (deg/min)")
+        sp.set_xlabel("machining time of the feed moves (min)")
+    fig.suptitle(f"{m['kinematics']}, {m['gcode']}: rotary joints (limits and "
+                 f"max_rotary_speed dashed red)")
+    return _png(fig)
+
+
 def _rounded(values, decimals=TABLE_DECIMALS):
     return [round(x, decimals) for x in values]
 
@@ -302,7 +330,7 @@ text-align:left}th{background:#f4f4f4}img{max-width:100%}.bad{color:#b00;font-we
 
 def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=None,
                  radius=None, title="camkit material-removal verification",
-                 progress=False):
+                 progress=False, joints=None):
     """Write ``report.html`` (+ ``machined.stl``, ``deviation.ply``) into ``out_dir``.
 
     Parameters
@@ -330,6 +358,9 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
         The page's title and heading.
     progress : bool, optional
         Progress on stderr.
+    joints : dict, optional
+        The machine program's rotary joints over time
+        (:func:`camkit.report.verify_apt.joint_view`), drawn with the limits.
 
     Returns
     -------
@@ -421,6 +452,9 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
                          "gouge or collision checks failed, magenta where the surface "
                          "error was out of tolerance.</p>"
                          f"<img alt='rounds' src='data:image/png;base64,{fr}'>")
+    if joints is not None:
+        parts.append("<h2>Machine joints (toolpath.ngc)</h2>"
+                     f"<img alt='joints' src='data:image/png;base64,{_fig_joints(joints)}'>")
     parts.append("<h2>Details</h2>")
     for k, v in nested:
         parts.append(f"<h3>{html.escape(str(k))}</h3><pre>"

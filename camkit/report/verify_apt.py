@@ -19,6 +19,7 @@ from camkit.io.atomic import atomic_output_dir, atomic_write_text
 from camkit.io.surface_file import load_surface
 from camkit.options import OPERATION_DEFAULTS, comparison_band
 from camkit.post.apt import read_apt
+from camkit.post.gcode import block_times
 from camkit.removal.compare import DEFAULT_GRID, deviation_map
 from camkit.removal.mesh import to_trimesh
 from camkit.removal.simulate import machine
@@ -245,6 +246,22 @@ def _round_views(r, surface, radius):
     return out
 
 
+def joint_view(cfg, program) -> dict:
+    """The rotary joints of a machine program over the time of its feed moves (rapids take
+    no time here: the machine's rapid rate is not known), for the report's joint figure."""
+    m = cfg.machine
+    angles, times, t0 = [], [], 0.0
+    for p in program:
+        seq = np.vstack([p.approach[None], p.blocks])
+        dt, _, _ = block_times(m, seq, cfg.output.feedrate)
+        times.append(t0 + np.concatenate([[0.0], np.cumsum(dt)]))
+        angles.append(seq[:, 3:])
+        t0 = times[-1][-1]
+    return {"axes": m.axes[3:], "angles": np.vstack(angles), "time_min": np.concatenate(times),
+            "limits": dict(m.limits), "max_rotary_speed": m.max_rotary_speed,
+            "kinematics": m.kinematics, "gcode": cfg.output.gcode}
+
+
 def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=DEFAULT_GRID,
                progress=False, **sim):
     """The report for camkit's own run (``output.report: true``).
@@ -315,7 +332,9 @@ def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=DE
     target.mkdir(parents=True, exist_ok=True)
     summary = {k: v for k, v in out.items() if k not in ("stats", "gouge_regions")}
     summary["passes"] = (getattr(result, "summary", None) or {}).get("passes", [])
+    joints = joint_view(cfg, result.program) if getattr(result, "program", ()) else None
     write_report(target, surface, views, dmap, summary, machined=sim_res, radius=radius,
-                 title=f"camkit run: {getattr(cfg, 'name', '')}", progress=progress)
+                 title=f"camkit run: {getattr(cfg, 'name', '')}", progress=progress,
+                 joints=joints)
     atomic_write_text(target / "verify.json", json.dumps(out, indent=1, default=float) + "\n")
     return out
