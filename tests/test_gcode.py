@@ -46,6 +46,11 @@ CASES = {
                                     "offset": [0.0, 12.0, 8.0]}, "linuxcnc-tcp"),
     "saddle-xyzbc-linuxcnc": ("saddle", {"kinematics": "xyzbc-trt", "rot_point": [0.0, 2.0, -1.0],
                                          "offset": [10.0, 0.0, 5.0]}, "linuxcnc"),
+    # the saddle's pass crosses the pole (axis along C) and A >= -5 leaves only the branch
+    # on which C flips by 180 there: C turns in place
+    "saddle-xyzac-pole": ("saddle", {"kinematics": "xyzac-trt", "rot_point": [0.5, 0.5, 0.0],
+                                     "offset": [0.0, 12.0, 8.0], "limits": {"a": [-5, 95]}},
+                          "linuxcnc"),
     "saddle-5axis-fanuc": ("saddle", {"kinematics": "5axiskins", "pivot_length": 40.0}, "fanuc-tcp"),
 }
 
@@ -206,11 +211,14 @@ def test_inverse_time_feed_is_the_planned_feed(run):
     tips, _ = block_tips(m, dialect, q)
     tip_speed = np.linalg.norm(np.diff(tips, axis=0), axis=1) / minutes
     rot_speed = np.abs(np.diff(q[:, 3:], axis=0)).max(axis=1) / minutes
-    rel = 1e-6 + 10 ** -4  # F is written with 4 decimals
-    assert np.all(tip_speed <= feed * (1 + rel))
-    assert np.all(rot_speed <= vmax * (1 + rel) + 1e-9)
-    at_feed = np.isclose(tip_speed, feed, rtol=rel)
-    at_rot = np.isclose(rot_speed, vmax, rtol=rel)
+    # the written numbers are rounded: F to 4 decimals, lengths and angles to 5 (each end
+    # of a block), which over the block's time is this much speed
+    rel = 1e-6 + 10 ** -4
+    slack = 2 * 0.5e-5 * math.sqrt(3) / minutes
+    assert np.all(tip_speed <= feed * (1 + rel) + slack)
+    assert np.all(rot_speed <= vmax * (1 + rel) + slack)
+    at_feed = np.abs(tip_speed - feed) <= feed * rel + slack
+    at_rot = np.abs(rot_speed - vmax) <= vmax * rel + slack
     assert np.all(at_feed | at_rot)
     mrec = res.summary["machine"]
     assert mrec["machining_time_s"] == pytest.approx(60 * minutes.sum(), rel=1e-5)
