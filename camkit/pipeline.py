@@ -37,6 +37,7 @@ from camkit.motion.linear import interpolate_tip_axis, machine_samples, pose_mat
 from camkit.post.apt import write_apt
 from camkit.post.gcode import write_gcode
 from camkit.report.verify_apt import report_run
+from camkit.toolpath.finish import initial_passes, strip_scallop
 from camkit.toolpath.frames import PassCurve
 from camkit.toolpath.interpolation import RationalInterpolation
 from camkit.toolpath.orientation import OrientationRules
@@ -51,6 +52,10 @@ __all__ = ["run", "RunResult", "PassOutcome", "Plan", "RunContext", "plan", "run
 APT_FRACTION = 0.25
 #: Samples per GOTO interval at which the written poly-line path is checked.
 APT_CHECK_SAMPLES = 2
+#: Rounds of the scallop loop across passes at most, and the smallest gap (fraction of the
+#: region) a pass is inserted into.
+MAX_FINISH_ROUNDS = 8
+MIN_PASS_GAP = 1e-6
 #: Sample spacing of the non-cutting moves (approach, retract, links), in cutter radii.
 LINK_SPACING = 0.25
 
@@ -166,6 +171,11 @@ def _check_output_dir(config):
 def _check_passes(config, surface):
     op = config.operation
     (u0, u1), (v0, v1) = surface.domain
+    for name, rng, (lo, hi) in zip("uv", op.region or (None, None), surface.domain, strict=True):
+        if rng is not None and not (lo <= rng[0] and rng[1] <= hi):
+            raise InputError(f"[{rng[0]:g}, {rng[1]:g}] is outside the surface's {name} domain "
+                             f"[{lo:g}, {hi:g}]", source=str(config.source),
+                             key=f"operation.region.{name}")
     lo, hi, name = (u0, u1, "u") if op.direction == "v" else (v0, v1, "v")
     for i, at in enumerate(op.passes):
         if not lo <= at <= hi:
@@ -299,6 +309,8 @@ class Plan:
         The machine program's passes (``output.gcode``; empty without).
     machine : dict or None
         Its ``summary.json`` record (:func:`camkit.machine.post.machine_summary`).
+    finish : dict or None
+        With ``stepover``: the measured scallop across the passes (:func:`_finish`).
     """
 
     surface: Surface
@@ -308,6 +320,7 @@ class Plan:
     links: dict
     program: tuple = ()
     machine: dict | None = None
+    finish: dict | None = None
 
 
 def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
@@ -330,7 +343,7 @@ def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
     stages = _Stages()
     ctx = run_context(config, progress, stages)
     op = config.operation
-    workers = min(op.workers or os.cpu_count() or 1, len(op.passes))
+    workers = min(op.workers or os.cpu_count() or 1, max(len(op.passes), 2 if op.stepover else 1))
     if executor is None and workers > 1:
         _WORKER_CONTEXT["ctx"] = ctx  # forked workers start with it (no scene rebuilt)
         with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -338,21 +351,86 @@ def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
     return _plan_with(ctx, executor, progress, stages)
 
 
-def _plan_with(ctx: RunContext, executor, progress, stages: _Stages) -> Plan:
+def _plan_passes(ctx: RunContext, executor, progress, stages: _Stages, passes):
+    """Plan the passes at ``passes``: ``(outcomes, skipped)`` in their order."""
     config, op = ctx.config, ctx.config.operation
     if executor is None:
-        results = [_plan_one(ctx, at, progress) for at in op.passes]
+        results = [_plan_one(ctx, at, progress) for at in passes]
     else:
-        futures = [executor.submit(_plan_job, config, float(at)) for at in op.passes]
+        futures = [executor.submit(_plan_job, config, float(at)) for at in passes]
         results = []
         for i, f in enumerate(futures):
             results.append(f.result())
-            _say(progress, f"pass {i + 1}/{len(futures)} ({op.direction}={op.passes[i]:g}) planned")
+            _say(progress, f"pass {i + 1}/{len(futures)} ({op.direction}={passes[i]:g}) planned")
     outcomes, skipped = [], []
     for item, times in results:
         for k, v in times.items():
             stages.times[k] = stages.times.get(k, 0.0) + v
         (outcomes if isinstance(item, PassOutcome) else skipped).append(item)
+    return outcomes, skipped
+
+
+def _region(config, surface):
+    op = config.operation
+    return tuple(r if r is not None else d for r, d in
+                 zip(op.region or (None, None), surface.domain, strict=True))
+
+
+def _finish(ctx: RunContext, executor, progress, stages: _Stages):
+    """Passes for ``stepover: {scallop: h}``: the first guess of
+    :func:`camkit.toolpath.finish.initial_passes`, planned; then, while the scallop
+    measured between two neighbours exceeds ``h`` (:func:`~camkit.toolpath.finish.strip_scallop`),
+    a pass halfway between them, planned and measured in turn (a verify-and-modify loop
+    across passes). Returns ``(outcomes, skipped, finish record)``."""
+    config, op = ctx.config, ctx.config.operation
+    v = ctx.verifier
+    region = _region(config, ctx.surface)
+    h = op.stepover
+    span = np.diff(region[0 if op.direction == "v" else 1])[0]
+    first = initial_passes(ctx.surface, op.direction, region, h, v.cutter.radius, op.lead,
+                           op.tilt, v.side)
+    _say(progress, f"stepover: {len(first)} passes for scallop {h:g} (first guess)")
+    outcomes, skipped = _plan_passes(ctx, executor, progress, stages, list(first))
+    measured = {}
+    for _ in range(MAX_FINISH_ROUNDS):
+        outcomes.sort(key=lambda o: o.result.at)
+        todo = []
+        for a, b in zip(outcomes[:-1], outcomes[1:], strict=True):
+            key = (a.result.at, b.result.at)
+            if key not in measured:
+                measured[key] = strip_scallop(ctx.surface, op.direction, v.side, v.cutter.radius,
+                                              *key, [a.result, b.result])
+            wide = b.result.at - a.result.at > MIN_PASS_GAP * span
+            if measured[key][0] > h and wide:
+                todo.append(0.5 * (a.result.at + b.result.at))
+        if not todo:
+            break
+        _say(progress, f"stepover: {len(todo)} passes inserted where the scallop exceeds {h:g}")
+        new, sk = _plan_passes(ctx, executor, progress, stages, todo)
+        outcomes += new
+        skipped += sk
+    outcomes.sort(key=lambda o: o.result.at)
+    pairs = list(zip(outcomes[:-1], outcomes[1:], strict=True))
+    strips = [measured.get((a.result.at, b.result.at)) for a, b in pairs]
+    strips = [s for s in strips if s is not None]
+    worst = max(strips, default=(0.0, (np.nan, np.nan), 0, 0), key=lambda s: s[0])
+    reached, total = sum(s[2] for s in strips), sum(s[3] for s in strips)
+    length = float(sum(np.linalg.norm(np.diff(o.tips, axis=0), axis=1).sum() for o in outcomes))
+    return outcomes, skipped, {
+        "max_scallop": worst[0], "scallop_limit": h,
+        "covered_fraction": reached / total if total else 1.0,
+        "passes": len(outcomes), "first_guess_passes": int(len(first)),
+        "path_length": length, "cutting_time_s": 60.0 * length / config.output.feedrate,
+        "worst_uv": list(worst[1])}
+
+
+def _plan_with(ctx: RunContext, executor, progress, stages: _Stages) -> Plan:
+    config, op = ctx.config, ctx.config.operation
+    finish = None
+    if op.stepover is not None:
+        outcomes, skipped, finish = _finish(ctx, executor, progress, stages)
+    else:
+        outcomes, skipped = _plan_passes(ctx, executor, progress, stages, list(op.passes))
     if outcomes:
         t = time.perf_counter()
         limits = Limits(deviation=op.tolerance, gouge=op.gouge_tolerance)
@@ -365,7 +443,8 @@ def _plan_with(ctx: RunContext, executor, progress, stages: _Stages) -> Plan:
                                   PASS_REACH * ctx.verifier.cutter.radius)
             machine = machine_summary(program, outcomes, m, dialect, config.output.feedrate, rapids)
         stages.add("post", t)
-        return Plan(ctx.surface, tuple(outcomes), tuple(skipped), stages, links, program, machine)
+        return Plan(ctx.surface, tuple(outcomes), tuple(skipped), stages, links, program, machine,
+                    finish)
     links = {"moves": 0, "samples": 0, "max_intrusion": 0.0}
     return Plan(ctx.surface, tuple(outcomes), tuple(skipped), stages, links)
 
@@ -441,7 +520,7 @@ def _pass_summary(o: PassOutcome):
 
 
 def summarise(config: PipelineConfig, outcomes, skipped, stages: _Stages, links: dict,
-              machine: dict | None = None) -> dict:
+              machine: dict | None = None, finish: dict | None = None) -> dict:
     """The ``summary.json`` document (FORMATS.md section 7; ``machine`` with
     ``output.gcode``)."""
     op = config.operation
@@ -460,6 +539,8 @@ def summarise(config: PipelineConfig, outcomes, skipped, stages: _Stages, links:
     }
     if machine is not None:
         doc["machine"] = machine
+    if finish is not None:
+        doc["surface_finish"] = finish
     return doc
 
 
@@ -551,7 +632,7 @@ def run(pipeline, out_dir=None, progress=False, write=True, executor=None):
                               + "; ".join(s["reason"] for s in planned.skipped))
     target = Path(config.output.dir)
     summary = summarise(config, outcomes, planned.skipped, planned.stages, planned.links,
-                        planned.machine)
+                        planned.machine, planned.finish)
     result = RunResult(config, planned.surface, outcomes, planned.skipped, summary,
                        target if write else None, planned.program)
     if write:

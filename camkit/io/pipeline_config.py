@@ -90,7 +90,7 @@ OPERATION_KEYS = ("strategy", "direction", "passes", "cc_tolerance", "tolerance"
                   "gouge_tolerance", "lead", "tilt", "max_lead", "max_tilt", "lead_step",
                   "tilt_step", "tool_side", "orientation", "max_iterations",
                   "samples_per_segment", "on_infeasible", "end_condition",
-                  "smooth_postures", "workers")
+                  "smooth_postures", "workers", "stepover", "region")
 OUTPUT_KEYS = ("dir", "report", "feedrate", "rapid_clearance", "gcode")
 
 
@@ -116,7 +116,11 @@ class OperationSpec:
 
     strategy: str = OPERATION_DEFAULTS["strategy"]
     direction: str = OPERATION_DEFAULTS["direction"]
-    passes: tuple[float, ...]
+    passes: tuple[float, ...] = ()
+    #: scallop height of ``stepover: {scallop: h}`` (None: the listed ``passes``)
+    stepover: float | None = None
+    #: ``((u0, u1), (v0, v1))`` of ``region`` (None: the whole domain)
+    region: tuple | None = None
     cc_tolerance: float = OPERATION_DEFAULTS["cc_tolerance"]
     tolerance: float = OPERATION_DEFAULTS["tolerance"]
     gouge_tolerance: float = OPERATION_DEFAULTS["gouge_tolerance"]
@@ -194,6 +198,13 @@ def _cutter(ctx: Ctx, data) -> CutterSpec:
 
 def _passes(ctx: Ctx, d: dict) -> tuple[float, ...]:
     sec, path = "operation", "operation.passes"
+    if "stepover" in d:
+        if "passes" in d:
+            raise ctx.error(path, "give either passes (the listed iso-parameters) or stepover "
+                                  "(passes spaced for a scallop height), not both")
+        return ()
+    if "passes" not in d:
+        raise ctx.error(path, "required key is missing (or give stepover: {scallop: h})")
     raw = ctx.required(d, sec, "passes")
     items = raw if isinstance(raw, list) else [raw]
     if not items:
@@ -255,7 +266,39 @@ def _operation(ctx: Ctx, data) -> OperationSpec:
         end_condition=pick("end_condition", END_CONDITIONS),
         smooth_postures=ctx.boolean(d, sec, "smooth_postures", _OP["smooth_postures"]),
         workers=(None if d.get("workers") is None else
-                 ctx.integer(d, sec, "workers", 1, low=1, high=MAX_WORKERS)))
+                 ctx.integer(d, sec, "workers", 1, low=1, high=MAX_WORKERS)),
+        stepover=_stepover(ctx, d), region=_region(ctx, d))
+
+
+def _stepover(ctx: Ctx, d: dict) -> float | None:
+    """The scallop height of ``stepover: {scallop: h}`` (``0 < h``; below the cutter
+    radius is checked with the cutter, :func:`_build`)."""
+    if "stepover" not in d:
+        return None
+    m = ctx.mapping(d["stepover"], "operation.stepover", ("scallop",))
+    return ctx.number(m, "operation.stepover", "scallop", required=True, low=0.0, low_open=True)
+
+
+def _region(ctx: Ctx, d: dict):
+    """``((u0, u1), (v0, v1))`` of ``region: {u: [a, b], v: [c, d]}`` (each optional;
+    inside the surface's domain is checked by the pipeline)."""
+    if d.get("region") is None:
+        return None
+    m = ctx.mapping(d["region"], "operation.region", ("u", "v"))
+    out = []
+    for k in ("u", "v"):
+        value = m.get(k)
+        if value is None:
+            out.append(None)
+            continue
+        path = f"operation.region.{k}"
+        if not (isinstance(value, list) and len(value) == 2 and all(is_number(x) for x in value)):
+            raise ctx.error(path, f"expected [low, high], two numbers, got {describe(value)}")
+        lo, hi = (float(x) for x in value)
+        if not (math.isfinite(lo) and math.isfinite(hi)) or not lo < hi:
+            raise ctx.error(path, f"empty or inverted range [{lo:g}, {hi:g}]: low must be below high")
+        out.append((lo, hi))
+    return tuple(out)
 
 
 def _output(ctx: Ctx, data, name: str, base_dir: Path, out_dir) -> OutputSpec:
@@ -319,6 +362,9 @@ def _build(data, ctx: Ctx, base_dir: Path, out_dir, stem: str,
     cutter = _cutter(ctx, d.get("cutter"))
     operation = _operation(ctx, d.get("operation"))
     output = _output(ctx, d.get("output"), name, base_dir, out_dir)
+    if operation.stepover is not None and operation.stepover >= cutter.radius:
+        raise ctx.error("operation.stepover.scallop",
+                        f"{operation.stepover:g} is not below the cutter radius {cutter.radius:g}")
     machine = parse_machine(ctx, d.get("machine"))
     if output.gcode is not None and machine is None:
         raise ctx.error("output.gcode", f"gcode: {output.gcode} needs a machine section "
