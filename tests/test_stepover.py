@@ -1,0 +1,143 @@
+"""Pass spacing for a scallop height: the formula on analytic cases, measured on the exact
+swept surfaces of planned passes, and the whole-surface loop."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import surfaces
+
+import camkit
+from camkit.io.surface_file import surface_from_dict
+from camkit.toolpath.finish import initial_passes, strip_scallop
+from camkit.toolpath.stepover import effective_radius, strip_width
+
+R = 0.3
+PLANE = {"name": "plane", "type": "bezier", "degree": [1, 1],
+         "control_points": [[[0, 0, 0], [0, 4, 0]], [[4, 0, 0], [4, 4, 0]]]}
+
+
+def test_effective_radius_cases():
+    assert effective_radius(R, 5.0, 0.0) == pytest.approx(R / np.sin(np.radians(5.0)))
+    assert effective_radius(R, 90.0, 0.0) == pytest.approx(R)      # upright disc: the rim itself
+    assert np.isinf(effective_radius(R, 0.0, 0.0))                 # flat bottom
+    # tilt turns the profile: the ellipse of the rim projected across the feed
+    lam, om = np.radians(10.0), np.radians(20.0)
+    expect = R * np.sin(lam) ** 2 / (np.sin(om) ** 2 + np.sin(lam) ** 2 * np.cos(om) ** 2) ** 1.5
+    assert effective_radius(R, 10.0, 20.0) == pytest.approx(expect)
+
+
+def test_strip_width_on_a_circle_profile_is_the_chord_formula():
+    """Two circles of radius R_e on a line, w apart: the cusp is R_e - sqrt(R_e^2 - w^2/4),
+    and the formula h = w^2 / (8 R_e) agrees to second order."""
+    re_ = effective_radius(R, 5.0, 0.0)
+    for h in (1e-3, 1e-4, 1e-5):
+        w = strip_width(h, R, 5.0, 0.0, 0.0)
+        exact = re_ - np.sqrt(re_ ** 2 - w ** 2 / 4)
+        assert exact == pytest.approx(h, rel=2 * h / re_ + 1e-12)
+
+
+def test_curvature_narrows_convex_and_widens_concave():
+    flat = strip_width(1e-3, R, 5.0, 0.0, 0.0)
+    assert strip_width(1e-3, R, 5.0, 0.0, 0.5) < flat < strip_width(1e-3, R, 5.0, 0.0, -0.1)
+
+
+def _planned(tmp_path, surface_dict, passes, **op):
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps(surface_dict))
+    cfg = {"surface": str(path), "cutter": {"radius": R, "length": 3.0},
+           "operation": {"direction": "v", "passes": [float(p) for p in passes], "tolerance": 0.01,
+                         "gouge_tolerance": 0.001, "workers": 1, "smooth_postures": False, **op},
+           "output": {"dir": str(tmp_path / "out")}}
+    return camkit.run(cfg, write=False)
+
+
+@pytest.mark.parametrize("h", [2e-3, 5e-4])
+def test_plane_measured_scallop_is_the_formula(tmp_path, h):
+    """On a plane the lead stays at its default and the measured cusp between two passes
+    one formula strip apart is h to second order (the rim is an ellipse, not a circle)."""
+    s = surface_from_dict(PLANE)
+    ps = initial_passes(s, "v", ((0.0, 1.0), (0.0, 1.0)), h, R, 5.0, 0.0, 1.0)
+    assert np.allclose(np.diff(ps)[:-1] * 4.0, strip_width(h, R, 5.0, 0.0, 0.0))
+    res = _planned(tmp_path, PLANE, ps[3:5])
+    assert all(np.allclose(o.result.cls.lead, 5.0) for o in res.passes)
+    sc, _, reached, total = strip_scallop(s, "v", 1.0, R, ps[3], ps[4], [o.result for o in res.passes])
+    assert reached == total
+    assert sc == pytest.approx(h, rel=8 * h / R)
+
+
+@pytest.mark.parametrize("sign, lead", [(1.0, 5.0), (-1.0, 12.0)], ids=["convex", "concave"])
+def test_cylinder_measured_scallop_is_the_formula(tmp_path, sign, lead):
+    """A cylinder of radius 2 across the feed (straight along it), machined from outside
+    (convex) or inside (concave): the measured cusp between passes one formula strip
+    apart matches h to second order. Inside, the lead is 12 deg (the rim's profile,
+    R / sin(lead) = 1.44, must be tighter than the trough's 2, or the rim gouges)."""
+    cyl = surfaces.concave_cylinder(R=2.0, length=3.0, half_angle_deg=30.0)
+    if sign > 0:  # the same trough turned over: the tool above its outside
+        cyl = {**cyl, "control_points": [[[x, y, -z] for x, y, z in row] for row in cyl["control_points"]]}
+    s = surface_from_dict(cyl)
+    from camkit.toolpath.frames import tool_side_sign
+    side = tool_side_sign(s)
+    errors = []
+    for h in (1e-3, 2.5e-4):
+        ps = initial_passes(s, "v", ((0.3, 0.7), (0.0, 1.0)), h, R, lead, 0.0, side)
+        res = _planned(tmp_path, cyl, ps[1:3], lead=lead)
+        assert all(np.allclose(o.result.cls.lead, lead) for o in res.passes)
+        sc, _, reached, total = strip_scallop(s, "v", side, R, ps[1], ps[2], [o.result for o in res.passes])
+        assert reached == total
+        errors.append(abs(sc - h) / h)
+    # exact to second order: the relative error falls with h (as w^2, so about 4x here)
+    assert errors[1] < 0.05 and errors[1] < errors[0] / 2.5, errors
+
+
+@pytest.mark.slow
+def test_paper_surface_finished_at_scallop(tmp_path):
+    """The paper's surface at h = 0.01: every strip's measured scallop within h, the whole
+    region reached, gouge within tolerance; checked again independently by ray casting."""
+    import independent as ind
+    cfg = {"surface": str(tmp_path / "p.json"), "cutter": {"radius": R, "length": 3.0},
+           "operation": {"direction": "v", "stepover": {"scallop": 0.01}, "cc_tolerance": 0.05,
+                         "tolerance": 0.01, "gouge_tolerance": 0.001},
+           "output": {"dir": str(tmp_path / "out")}}
+    from pathlib import Path
+    (tmp_path / "p.json").write_text((Path(__file__).resolve().parents[1] / "data" /
+                                      "paper_example.json").read_text())
+    res = camkit.run(cfg, write=False)
+    fin = res.summary["surface_finish"]
+    assert fin["max_scallop"] <= 0.01 and fin["covered_fraction"] == 1.0
+    assert fin["passes"] == len(res.passes) >= fin["first_guess_passes"]
+    assert max(p["max_gouge"] for p in res.summary["passes"]) <= 0.001
+    # independent: the material left at design points between the pass lines, by rays
+    # against the GOTO poses (interior of the region, away from the pass ends)
+    s = res.surface
+    side = float(np.sign(np.dot(res.passes[0].axes[0], np.cross(
+        *[getattr(s.derivatives(np.array([res.passes[0].result.cls.uv[0][0]]),
+                                np.array([res.passes[0].result.cls.uv[0][1]]), order=1), k)[0]
+          for k in ("su", "sv")]))))
+    pts, nrm = ind.design_samples(s, side, n=60, u_range=(0.05, 0.95), v_range=(0.15, 0.85))
+    tips = np.vstack([o.tips for o in res.passes])
+    axes = np.vstack([o.axes for o in res.passes])
+    left = ind.material_left(pts, nrm, tips, axes, R, 3.0)
+    # GOTO poses only: between them the rim sweeps lower, so this bounds from above
+    assert np.isfinite(left).all()
+    assert np.quantile(left, 0.99) <= 0.01 + 0.01
+
+
+def test_stepover_with_passes_is_an_error(tmp_path):
+    from camkit.errors import InputError
+    (tmp_path / "s.json").write_text(json.dumps(PLANE))
+    base = {"surface": str(tmp_path / "s.json"), "cutter": {"radius": R, "length": 3.0}}
+    cases = [({"passes": [0.3], "stepover": {"scallop": 0.01}}, "operation.passes", "not both"),
+             ({"stepover": {"scallop": 0.0}}, "operation.stepover.scallop", "out of range"),
+             ({"stepover": {"scallop": 0.3}}, "operation.stepover.scallop", "not below the cutter radius"),
+             ({"stepover": {"scalop": 0.01}}, "operation.stepover.scalop", "did you mean 'scallop'"),
+             ({"stepover": {"scallop": 0.01}, "region": {"u": [0.5, 0.5]}}, "operation.region.u", "empty"),
+             ({}, "operation.passes", "required")]
+    for op, key, what in cases:
+        with pytest.raises(InputError) as e:
+            camkit.run({**base, "operation": op}, write=False)
+        assert f"'{key}'" in str(e.value) and what in str(e.value), str(e.value)
+    with pytest.raises(InputError, match=r"operation\.region\.u.*outside the surface's u domain"):
+        camkit.run({**base, "operation": {"stepover": {"scallop": 0.01}, "region": {"u": [0.5, 1.5]}}},
+                   write=False)
