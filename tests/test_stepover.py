@@ -103,25 +103,31 @@ def test_paper_surface_finished_at_scallop(tmp_path):
     from pathlib import Path
     (tmp_path / "p.json").write_text((Path(__file__).resolve().parents[1] / "data" /
                                       "paper_example.json").read_text())
-    res = camkit.run(cfg, write=False)
+    res = camkit.run(cfg)
     fin = res.summary["surface_finish"]
     assert fin["max_scallop"] <= 0.01 and fin["covered_fraction"] == 1.0
     assert fin["passes"] == len(res.passes) >= fin["first_guess_passes"]
     assert max(p["max_gouge"] for p in res.summary["passes"]) <= 0.001
-    # independent: the material left at design points between the pass lines, by rays
-    # against the GOTO poses (interior of the region, away from the pass ends)
+    # independent: the material left at design points between the passes, along the
+    # normal, by the bottom disc of each continuous motion read from motion.json (dense
+    # samples, then the best parameter refined), inside the region away from the pass
+    # ends (the lead-in/out's)
     s = res.surface
-    side = float(np.sign(np.dot(res.passes[0].axes[0], np.cross(
-        *[getattr(s.derivatives(np.array([res.passes[0].result.cls.uv[0][0]]),
-                                np.array([res.passes[0].result.cls.uv[0][1]]), order=1), k)[0]
-          for k in ("su", "sv")]))))
-    pts, nrm = ind.design_samples(s, side, n=60, u_range=(0.05, 0.95), v_range=(0.15, 0.85))
-    tips = np.vstack([o.tips for o in res.passes])
-    axes = np.vstack([o.axes for o in res.passes])
-    left = ind.material_left(pts, nrm, tips, axes, R, 3.0)
-    # GOTO poses only: between them the rim sweeps lower, so this bounds from above
+    o = res.passes[0]
+    uv = o.result.cls.uv[0]
+    d = s.derivatives(np.array([uv[0]]), np.array([uv[1]]), order=1)
+    side = float(np.sign(np.dot(o.axes[0], np.cross(d.su, d.sv)[0])))
+    pts, nrm = ind.design_samples(s, side, n=70, u_range=(0.02, 0.98), v_range=(0.1, 0.9))
+    from scipy.spatial import cKDTree
+    tree = cKDTree(pts)
+    left = np.full(len(pts), np.inf)
+    for i, o in enumerate(res.passes):
+        near = np.unique(np.concatenate(tree.query_ball_point(o.tips, 1.2 * R))).astype(int)
+        f, knots = ind.motion_pose_function(tmp_path / "out" / "motion.json", i)
+        h = ind.material_left_continuous(pts[near], nrm[near], f, knots[0], knots[-1], R, samples=600)
+        left[near] = np.minimum(left[near], h)
     assert np.isfinite(left).all()
-    assert np.quantile(left, 0.99) <= 0.01 + 0.01
+    assert left.max() <= 0.01 * (1 + 0.05), left.max()
 
 
 def test_stepover_with_passes_is_an_error(tmp_path):
