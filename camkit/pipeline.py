@@ -56,6 +56,8 @@ APT_CHECK_SAMPLES = 2
 #: region) a pass is inserted into.
 MAX_FINISH_ROUNDS = 8
 MIN_PASS_GAP = 1e-6
+#: A strip over its scallop is split into at most this many (an unreached strip too).
+MAX_SPLIT = 4
 #: Sample spacing of the non-cutting moves (approach, retract, links), in cutter radii.
 LINK_SPACING = 0.25
 
@@ -380,8 +382,10 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     """Passes for ``stepover: {scallop: h}``: the first guess of
     :func:`camkit.toolpath.finish.initial_passes`, planned; then, while the scallop
     measured between two neighbours exceeds ``h`` (:func:`~camkit.toolpath.finish.strip_scallop`),
-    a pass halfway between them, planned and measured in turn (a verify-and-modify loop
-    across passes). Returns ``(outcomes, skipped, finish record)``."""
+    ``ceil(sqrt(scallop / h))`` strips in its place (the scallop grows as the square of
+    the spacing; at least two, at most ``MAX_SPLIT``), their passes planned and measured in
+    turn (a verify-and-modify loop across passes). Returns ``(outcomes, skipped, finish
+    record)``."""
     config, op = ctx.config, ctx.config.operation
     v = ctx.verifier
     region = _region(config, ctx.surface)
@@ -402,7 +406,10 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
                                               *key, [a.result, b.result])
             wide = b.result.at - a.result.at > MIN_PASS_GAP * span
             if measured[key][0] > h and wide:
-                todo.append(0.5 * (a.result.at + b.result.at))
+                # the scallop grows as the square of the spacing: k strips of a k-th each
+                k = int(np.ceil(np.sqrt(min(measured[key][0], MAX_SPLIT ** 2 * h) / h)))
+                k = max(2, k)
+                todo += list(a.result.at + (b.result.at - a.result.at) * np.arange(1, k) / k)
         if not todo:
             break
         _say(progress, f"stepover: {len(todo)} passes inserted where the scallop exceeds {h:g}")

@@ -10,7 +10,7 @@ import surfaces
 
 import camkit
 from camkit.io.surface_file import surface_from_dict
-from camkit.toolpath.finish import initial_passes, strip_scallop
+from camkit.toolpath.finish import FIRST_GUESS_FRACTION, initial_passes, strip_scallop
 from camkit.toolpath.stepover import effective_radius, strip_width
 
 R = 0.3
@@ -59,10 +59,12 @@ def test_plane_measured_scallop_is_the_formula(tmp_path, h):
     one formula strip apart is h to second order (the rim is an ellipse, not a circle)."""
     s = surface_from_dict(PLANE)
     ps = initial_passes(s, "v", ((0.0, 1.0), (0.0, 1.0)), h, R, 5.0, 0.0, 1.0)
-    assert np.allclose(np.diff(ps)[:-1] * 4.0, strip_width(h, R, 5.0, 0.0, 0.0))
-    res = _planned(tmp_path, PLANE, ps[3:5])
+    w = strip_width(h, R, 5.0, 0.0, 0.0)
+    assert np.allclose(np.diff(ps)[:-1] * 4.0, FIRST_GUESS_FRACTION * w)
+    pair = (0.3, 0.3 + w / 4.0)                      # one formula strip apart
+    res = _planned(tmp_path, PLANE, pair)
     assert all(np.allclose(o.result.cls.lead, 5.0) for o in res.passes)
-    sc, _, reached, total = strip_scallop(s, "v", 1.0, R, ps[3], ps[4], [o.result for o in res.passes])
+    sc, _, reached, total = strip_scallop(s, "v", 1.0, R, *pair, [o.result for o in res.passes])
     assert reached == total
     assert sc == pytest.approx(h, rel=8 * h / R)
 
@@ -82,9 +84,10 @@ def test_cylinder_measured_scallop_is_the_formula(tmp_path, sign, lead):
     errors = []
     for h in (1e-3, 2.5e-4):
         ps = initial_passes(s, "v", ((0.3, 0.7), (0.0, 1.0)), h, R, lead, 0.0, side)
-        res = _planned(tmp_path, cyl, ps[1:3], lead=lead)
+        pair = (ps[1], ps[1] + (ps[2] - ps[1]) / FIRST_GUESS_FRACTION)   # one formula strip
+        res = _planned(tmp_path, cyl, pair, lead=lead)
         assert all(np.allclose(o.result.cls.lead, lead) for o in res.passes)
-        sc, _, reached, total = strip_scallop(s, "v", side, R, ps[1], ps[2], [o.result for o in res.passes])
+        sc, _, reached, total = strip_scallop(s, "v", side, R, *pair, [o.result for o in res.passes])
         assert reached == total
         errors.append(abs(sc - h) / h)
     # exact to second order: the relative error falls with h (as w^2, so about 4x here)

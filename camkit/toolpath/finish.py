@@ -22,11 +22,16 @@ from camkit.toolpath.stepover import strip_width
 from camkit.verify.fitness import swept_deviation
 
 __all__ = ["initial_passes", "strip_scallop", "ALONG_SAMPLES", "ACROSS_SAMPLES",
-           "MAX_INITIAL_PASSES"]
+           "MAX_INITIAL_PASSES", "FIRST_GUESS_FRACTION"]
 
 #: Samples along each pass of the first guess, and along / across each measured strip.
 ALONG_SAMPLES = 64
 ACROSS_SAMPLES = 9
+#: The first guess lays passes this fraction of the formula's strip apart: the formula is
+#: second order, and the cusps measured one formula strip apart came out up to 4 % (plane,
+#: h = 2e-3) and 11 % (concave cylinder, h = 1e-3) above h; 0.9 of the width is 0.81 of
+#: the height.
+FIRST_GUESS_FRACTION = 0.9
 #: A first guess with more passes than this is refused (the scallop is too small for
 #: the cutter and region).
 MAX_INITIAL_PASSES = 2000
@@ -78,7 +83,7 @@ def initial_passes(surface, direction, region, scallop, radius, lead, tilt, side
     while out[-1] < pb:
         p = out[-1]
         kappa, speed = _cross_feed(surface, direction, np.full_like(w, p), w, side)
-        width = strip_width(scallop, radius, lead, tilt, kappa).min()
+        width = FIRST_GUESS_FRACTION * strip_width(scallop, radius, lead, tilt, kappa).min()
         step = width / speed.max()
         if len(out) > MAX_INITIAL_PASSES:
             raise ValueError(f"more than {MAX_INITIAL_PASSES} passes for scallop {scallop:g}")
