@@ -49,7 +49,8 @@ def config(surface, machine, dialect, tmp):
             "cutter": {"radius": 0.3, "length": 3.0},
             "operation": {"direction": "v", "passes": [at], "tolerance": 0.01,
                           "gouge_tolerance": 0.001, **op},
-            "machine": MACHINES[machine], "output": {"dir": str(Path(tmp) / "out"), "gcode": dialect}}
+            "machine": MACHINES[machine], "output": {"dir": str(Path(tmp) / "out"), "gcode": dialect,
+                                                       "spindle_speed": 12000}}
 
 
 def main():

@@ -603,7 +603,8 @@ def write_outputs(config, outcomes, summary, out_dir, extra=None, program=()):
         if program:
             header = _gcode_header(config, APT_FRACTION * config.operation.gouge_tolerance)
             write_gcode(tmp / "toolpath.ngc", config.output.gcode, config.name, config.units,
-                        config.machine, header, program, config.output.feedrate)
+                        config.machine, header, program, config.output.feedrate,
+                        config.output.spindle_speed)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
         if extra is not None:
             extra(tmp)

@@ -26,3 +26,4 @@ machine:
 output:
   dir: ../out/paper_example_xyzac
   gcode: linuxcnc
+  spindle_speed: 12000     # rev/min, started with M3

@@ -145,7 +145,8 @@ def _config(tmp, case):
         at, op = 0.5, {"tolerance": 0.01, "gouge_tolerance": 0.001}
     return {"name": case, "surface": str(path), "cutter": {"radius": 0.3, "length": 3.0},
             "operation": {"direction": "v", "passes": [at], **op}, "machine": machine,
-            "output": {"dir": str(tmp / "out"), "gcode": dialect, "feedrate": 1000.0}}
+            "output": {"dir": str(tmp / "out"), "gcode": dialect, "feedrate": 1000.0,
+                       "spindle_speed": 12000}}
 
 
 @pytest.fixture(scope="module", params=[

@@ -115,3 +115,14 @@ def test_unreachable_pose_names_the_axis():
     m = Machine("xyzac-trt", limits={"x": (-1.0, 1.0)})
     with pytest.raises(InfeasibleError, match=r"machine\.limits\.x: pose \d+"):
         solve_joints(m, tips * 10, axes)
+
+
+def test_c_limits_are_not_met_by_a_jump():
+    """A path whose C would leave its limits mid-way is out of reach (C may not turn a
+    whole revolution back between two blocks)."""
+    m = Machine("xyzac-trt", limits={"c": (-200.0, 200.0)})
+    tips, axes = _circling(200, 1.5, 30.0, m)          # C runs over 540 degrees
+    with pytest.raises(InfeasibleError, match=r"machine\.limits\.c: pose \d+ .*outside \[-200, 200\]"):
+        solve_joints(m, tips, axes)
+    j = solve_joints(Machine("xyzac-trt", limits={"c": (-200.0, 400.0)}), tips[:120], axes[:120])
+    assert np.abs(np.diff(j[:, 4])).max() < 5.0

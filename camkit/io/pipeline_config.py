@@ -23,7 +23,8 @@ Keys (``*`` = required)::
                     machine's cores; 1 plans in this process)
     output:         dir (relative to the pipeline file; default out/<name>);
                     report bool; feedrate > 0; rapid_clearance > 0 (model units);
-                    gcode linuxcnc|linuxcnc-tcp|fanuc-tcp (needs machine)
+                    gcode linuxcnc|linuxcnc-tcp|fanuc-tcp (needs machine) and
+                    spindle_speed > 0 rev/min (required with gcode)
     machine:        see camkit.io.machine_config (kinematics*, rot_point, offset,
                     pivot_length, limits, max_rotary_speed)
 
@@ -91,7 +92,7 @@ OPERATION_KEYS = ("strategy", "direction", "passes", "cc_tolerance", "tolerance"
                   "tilt_step", "tool_side", "orientation", "max_iterations",
                   "samples_per_segment", "on_infeasible", "end_condition",
                   "smooth_postures", "workers", "stepover", "region")
-OUTPUT_KEYS = ("dir", "report", "feedrate", "rapid_clearance", "gcode")
+OUTPUT_KEYS = ("dir", "report", "feedrate", "rapid_clearance", "gcode", "spindle_speed")
 
 
 # ----------------------------------------------------------------------------------------
@@ -150,6 +151,8 @@ class OutputSpec:
     rapid_clearance: float = OUTPUT_DEFAULTS["rapid_clearance"]
     #: G-code dialect of ``toolpath.ngc`` (None: no G-code; needs a ``machine``)
     gcode: str | None = None
+    #: spindle speed (rev/min) the G-code starts with ``M3`` (required with ``gcode``)
+    spindle_speed: float | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -325,7 +328,9 @@ def _output(ctx: Ctx, data, name: str, base_dir: Path, out_dir) -> OutputSpec:
         report=ctx.boolean(d, sec, "report", _OUT["report"]),
         feedrate=ctx.number(d, sec, "feedrate", _OUT["feedrate"], **pos),
         rapid_clearance=ctx.number(d, sec, "rapid_clearance", _OUT["rapid_clearance"], **pos),
-        gcode=None if d.get("gcode") is None else ctx.choice(d, sec, "gcode", "", GCODE_DIALECTS))
+        gcode=None if d.get("gcode") is None else ctx.choice(d, sec, "gcode", "", GCODE_DIALECTS),
+        spindle_speed=(None if d.get("spindle_speed") is None else
+                       ctx.number(d, sec, "spindle_speed", low=0.0, low_open=True)))
 
 
 def _normpath(p: Path) -> str:
@@ -366,9 +371,15 @@ def _build(data, ctx: Ctx, base_dir: Path, out_dir, stem: str,
         raise ctx.error("operation.stepover.scallop",
                         f"{operation.stepover:g} is not below the cutter radius {cutter.radius:g}")
     machine = parse_machine(ctx, d.get("machine"))
+    if output.gcode is None and output.spindle_speed is not None:
+        raise ctx.error("output.spindle_speed", "is for output.gcode (the G-code program); "
+                                                "without gcode nothing uses it")
     if output.gcode is not None and machine is None:
         raise ctx.error("output.gcode", f"gcode: {output.gcode} needs a machine section "
                                         f"(machine.kinematics: one of {', '.join(KINEMATICS)})")
+    if output.gcode is not None and output.spindle_speed is None:
+        raise ctx.error("output.spindle_speed", "required with output.gcode: the spindle speed "
+                                                "(rev/min) the program starts with M3")
     return PipelineConfig(name=name, surface=surface, patch=patch, cutter=cutter,
                           operation=operation, output=output, source=source,
                           units=units, machine=machine)

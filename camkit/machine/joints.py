@@ -5,7 +5,10 @@ Every tool axis off the C axis has two inverse-kinematics branches (``t, c`` and
 defined modulo 360. :func:`solve_joints` picks, pose by pose, the branch and the turn of
 ``c`` that stay within ``machine.limits`` and minimise the rotary travel
 ``sum |d tilt| + |d c|`` over the whole sequence (a two-state dynamic programme, exact),
-so ``c`` never jumps by 360.
+so ``c`` never jumps by 360: within a sequence each ``c`` is the turn nearest its
+predecessor's, and only the first pose is moved by whole turns into the C limits; the
+branch changes only where the tilt passes through zero (a change of the tilt by more
+than :data:`MAX_TILT_STEP_DEG` between two poses would be a jump).
 
 At the pole (the tool axis within :data:`POLE_DEG` of the C axis) ``c`` is undefined;
 it is held at its neighbour's value there (the axis error is below
@@ -22,10 +25,13 @@ import numpy as np
 from camkit.errors import InfeasibleError
 from camkit.machine.kinematics import Machine, inverse, rotary_angles
 
-__all__ = ["solve_joints", "POLE_DEG", "LIMIT_SLACK"]
+__all__ = ["solve_joints", "POLE_DEG", "LIMIT_SLACK", "MAX_TILT_STEP_DEG"]
 
 #: Tool axes within this angle (degrees) of the C axis hold C.
 POLE_DEG = 1e-4
+#: Largest change of the tilt (degrees) between two consecutive poses: a larger one is a
+#: jump (a switch of branch away from the pole), not a continuation.
+MAX_TILT_STEP_DEG = 10.0
 #: Slack (degrees or model units) on the limits for rounding.
 LIMIT_SLACK = 1e-9
 
@@ -115,9 +121,10 @@ def solve_joints(machine: Machine, tips, axes, start_c: float | None = None,
                 if not np.isfinite(cost[i - 1, p]):
                     continue
                 prev = cval[i - 1, p]
-                c = prev if pole[i] else _unwrap_near(b[k, i, 1], prev)
-                c = float(_fit_c_limits(np.array(c), lim["c"]))
-                if not _inside(c, lim["c"]):
+                c = prev if pole[i] else float(_unwrap_near(b[k, i, 1], prev))
+                if not _inside(c, lim["c"]):  # a whole turn back into the limits would
+                    continue                  # be a jump of C, not a continuation
+                if abs(b[k, i, 0] - b[p, i - 1, 0]) > MAX_TILT_STEP_DEG:
                     continue
                 step = abs(b[k, i, 0] - b[p, i - 1, 0]) + abs(c - prev)
                 if cost[i - 1, p] + step < best:

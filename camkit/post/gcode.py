@@ -13,7 +13,8 @@
     Work coordinates under tool centre point control ``G43.4 H1`` ... ``G49``.
 
 Every program: a header comment (camkit version, machine, tool, tolerances), units
-``G21``/``G20`` from the pipeline's units, ``T1 M6``, rapids under ``G94`` and cutting
+``G21``/``G20`` from the pipeline's units, ``T1 M6``, the spindle started (``S.. M3``,
+``output.spindle_speed``) and stopped (``M5``) at the end, rapids under ``G94`` and cutting
 moves under ``G93`` inverse-time feed: each cutting block's ``F`` is ``1 / t`` with
 ``t`` (minutes) the tip path of the block over ``output.feedrate``, or the rotary
 travel over ``machine.max_rotary_speed`` where that is longer (the feed is then
@@ -104,7 +105,7 @@ def _comment(text: str) -> str:
 
 
 def write_gcode(path, dialect: str, name: str, units: str, machine: Machine, header: list[str],
-                passes, feedrate: float) -> Path:
+                passes, feedrate: float, spindle_speed: float) -> Path:
     """Write a G-code program atomically.
 
     Parameters
@@ -122,6 +123,8 @@ def write_gcode(path, dialect: str, name: str, units: str, machine: Machine, hea
     passes : sequence of GcodePass
     feedrate : float
         Tip feed (model units per minute).
+    spindle_speed : float
+        Rev/min, started with ``M3`` after the tool change and stopped with ``M5``.
 
     Returns
     -------
@@ -138,6 +141,7 @@ def write_gcode(path, dialect: str, name: str, units: str, machine: Machine, hea
         out.append("G43.4 H1 " + _comment("tool centre point control on"))
     else:
         out.append("G43 H1")
+    out.append(f"S{_fmt(spindle_speed, 1)} M3")
     if dialect == "linuxcnc-tcp":
         out.append("M428 " + _comment("TCP kinematics on"))
     for p in passes:
@@ -150,6 +154,7 @@ def write_gcode(path, dialect: str, name: str, units: str, machine: Machine, hea
         out += [f"G1 {w} F{_fmt(1.0 / tk, FEED_DECIMALS)}" for w, tk in zip(words[1:], t, strict=True)]
         out.append("G94")
         out.append("G0 " + _words(machine, dialect, p.retract, units)[0])
+    out.append("M5")
     if dialect == "linuxcnc-tcp":
         out.append("M429 " + _comment("identity kinematics"))
     if dialect == "fanuc-tcp":
