@@ -89,3 +89,27 @@ def test_camkit_run_writes_the_report_when_asked(tmp_path):
     v = json.loads((out / "verify.json").read_text())
     assert v["gouge_points"] == 0 and v["max_gouge"] <= 0.001 + v["resolution"]
     assert "data:image/png;base64," in (out / "report.html").read_text()
+
+
+def test_verdict_says_what_is_left_how_much_and_where():
+    """The headline covers the finish: green only when nothing is gouged, nothing is left
+    above the tolerance and everything was machined; otherwise each with its numbers."""
+    from types import SimpleNamespace
+
+    from camkit.report.html import _verdict
+    base = {"n_points": 1000, "gouge_points": 0, "max_gouge": 0.0, "excess_points": 0,
+            "n_excess_beyond_band": 0, "max_excess": 0.004, "n_unmachined": 0, "n_not_covered": 0}
+    region = {"uv_min": [0.1, 0.2], "uv_max": [0.3, 0.9]}
+
+    def dm(**st):
+        return SimpleNamespace(stats={**base, **st}, gouge_tolerance=0.001, tolerance=0.01,
+                               band=0.2, worst={"point": [1.0, 2.0, 3.0]}, excess_regions=[region])
+
+    assert 'class="ok"' in _verdict(dm()) and "Finished" in _verdict(dm())
+    v = _verdict(dm(excess_points=270, max_excess=0.033))
+    assert 'class="bad"' in v and "270 grid points (27.0 %)" in v and "up to 0.033" in v
+    assert "(u, v) [0.1, 0.2] .. [0.3, 0.9]" in v
+    v = _verdict(dm(n_unmachined=200, n_not_covered=70))
+    assert "27.0 % of the surface not machined" in v and 'class="ok"' not in v
+    v = _verdict(dm(gouge_points=3, max_gouge=0.002))
+    assert "3 grid points gouged" in v and "deepest 0.002" in v

@@ -305,6 +305,41 @@ def _fig_joints(m):
     return _png(fig)
 
 
+def _uv_extent(region) -> str:
+    return (f"(u, v) {_rounded(region['uv_min'], TABLE_DECIMALS - 1)} .. "
+            f"{_rounded(region['uv_max'], TABLE_DECIMALS - 1)}")
+
+
+def _verdict(dm) -> str:
+    """The report's headline: the finish, not only the gouges. Green only when no grid
+    point is gouged, none is left above the tolerance and all of them were machined;
+    otherwise each problem with how much, how many and where."""
+    st = dm.stats
+    n = max(1, st["n_points"])
+    problems = []
+    if st["gouge_points"]:
+        problems.append(f"{st['gouge_points']} grid points gouged beyond gouge_tolerance "
+                        f"{dm.gouge_tolerance:g}; deepest {st['max_gouge']:.4g} at "
+                        f"{_rounded(dm.worst['point'])}")
+    left = st["excess_points"] + st["n_excess_beyond_band"]
+    if left:
+        where = f", largest region {_uv_extent(dm.excess_regions[0])}" if dm.excess_regions else ""
+        most = (f"more than the comparison band {dm.band:g} at {st['n_excess_beyond_band']} of them"
+                if st["n_excess_beyond_band"] else f"up to {st['max_excess']:.4g}")
+        problems.append(f"material left above tolerance {dm.tolerance:g} at {left} grid points "
+                        f"({100 * left / n:.1f} %), {most}{where}")
+    unmachined = st["n_unmachined"] + st["n_not_covered"]
+    if unmachined:
+        problems.append(f"{100 * unmachined / n:.1f} % of the surface not machined "
+                        f"({st['n_unmachined']} grid points untouched, {st['n_not_covered']} "
+                        f"outside the stock): grey and dark blue in the map")
+    if not problems:
+        return (f'<p class="ok">Finished: no grid point gouged beyond gouge_tolerance '
+                f'{dm.gouge_tolerance:g}, none left above tolerance {dm.tolerance:g}, all of the '
+                f'surface machined.</p>')
+    return '<p class="bad">' + html.escape("; ".join(problems)) + ".</p>"
+
+
 def _rounded(values, decimals=TABLE_DECIMALS):
     return [round(x, decimals) for x in values]
 
@@ -397,12 +432,7 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
             atomic_write_bytes(out_dir / "machined.stl", mesh.export(file_type="stl"))
         bar.update()
     st = dm.stats
-    ok = st["gouge_points"] == 0
-    verdict = (f'<p class="ok">No grid point gouged beyond gouge_tolerance '
-               f'{dm.gouge_tolerance:g}.</p>' if ok else
-               f'<p class="bad">{st["gouge_points"]} grid points gouged beyond '
-               f'gouge_tolerance {dm.gouge_tolerance:g}; deepest {st["max_gouge"]:.4g} at '
-               f'{_rounded(dm.worst["point"])}.</p>')
+    verdict = _verdict(dm)
     regions = "".join(
         f"<tr><td>{i + 1}</td><td>{r['n_points']}</td><td>{r['depth']:.5g}</td>"
         f"<td>{_rounded(r['point'])}</td><td>{_rounded(r['uv'])}</td>"
