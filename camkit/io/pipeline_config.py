@@ -380,6 +380,9 @@ def _build(data, ctx: Ctx, base_dir: Path, out_dir, stem: str,
     if output.gcode is not None and output.spindle_speed is None:
         raise ctx.error("output.spindle_speed", "required with output.gcode: the spindle speed "
                                                 "(rev/min) the program starts with M3")
+    if machine is not None and output.gcode is None:
+        raise ctx.error("machine", "a machine section without output.gcode: nothing uses it "
+                                   f"(add output.gcode: one of {', '.join(GCODE_DIALECTS)})")
     return PipelineConfig(name=name, surface=surface, patch=patch, cutter=cutter,
                           operation=operation, output=output, source=source,
                           units=units, machine=machine)
