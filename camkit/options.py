@@ -9,7 +9,7 @@ from __future__ import annotations
 __all__ = [
     "UNITS", "SURFACE_UNITS", "UNIT_ALIASES", "CUTTER_TYPES", "STRATEGIES", "DIRECTIONS",
     "TOOL_SIDES", "ORIENTATIONS", "ON_INFEASIBLE", "END_CONDITIONS", "SURFACE_TYPES",
-    "KINEMATICS", "GCODE_DIALECTS", "MACHINE_DEFAULTS",
+    "KINEMATICS", "GCODE_DIALECTS", "MACHINE_DEFAULTS", "FEEDRATE_PER_UNIT",
     "OPERATION_DEFAULTS", "OUTPUT_DEFAULTS", "DEFAULT_UNITS", "DEFAULT_OUTPUT_ROOT",
     "comparison_band",
 ]
@@ -74,9 +74,11 @@ OPERATION_DEFAULTS = {
 
 #: Defaults of the optional ``output`` keys: feed in model units per minute, clearance
 #: of the approach and retract along the tool axis in model units.
+#: Default cutting feed per unit system: 1000 mm/min, 40 in/min (about the same).
+FEEDRATE_PER_UNIT = {"mm": 1000.0, "inch": 40.0}
 OUTPUT_DEFAULTS = {
     "report": False,
-    "feedrate": 1000.0,
+    "feedrate": FEEDRATE_PER_UNIT["mm"],
     "rapid_clearance": 5.0,
 }
 

@@ -57,6 +57,7 @@ from camkit.options import (
     DEFAULT_UNITS,
     DIRECTIONS,
     END_CONDITIONS,
+    FEEDRATE_PER_UNIT,
     GCODE_DIALECTS,
     KINEMATICS,
     ON_INFEASIBLE,
@@ -304,7 +305,7 @@ def _region(ctx: Ctx, d: dict):
     return tuple(out)
 
 
-def _output(ctx: Ctx, data, name: str, base_dir: Path, out_dir) -> OutputSpec:
+def _output(ctx: Ctx, data, name: str, base_dir: Path, out_dir, units: str) -> OutputSpec:
     sec = "output"
     d = ctx.mapping(data, sec, OUTPUT_KEYS)
     if out_dir is not None:
@@ -326,7 +327,7 @@ def _output(ctx: Ctx, data, name: str, base_dir: Path, out_dir) -> OutputSpec:
     return OutputSpec(
         dir=directory,
         report=ctx.boolean(d, sec, "report", _OUT["report"]),
-        feedrate=ctx.number(d, sec, "feedrate", _OUT["feedrate"], **pos),
+        feedrate=ctx.number(d, sec, "feedrate", FEEDRATE_PER_UNIT[units], **pos),
         rapid_clearance=ctx.number(d, sec, "rapid_clearance", _OUT["rapid_clearance"], **pos),
         gcode=None if d.get("gcode") is None else ctx.choice(d, sec, "gcode", "", GCODE_DIALECTS),
         spindle_speed=(None if d.get("spindle_speed") is None else
@@ -366,7 +367,7 @@ def _build(data, ctx: Ctx, base_dir: Path, out_dir, stem: str,
     surface, patch = _surface(ctx, d, base_dir)
     cutter = _cutter(ctx, d.get("cutter"))
     operation = _operation(ctx, d.get("operation"))
-    output = _output(ctx, d.get("output"), name, base_dir, out_dir)
+    output = _output(ctx, d.get("output"), name, base_dir, out_dir, units)
     if operation.stepover is not None and operation.stepover >= cutter.radius:
         raise ctx.error("operation.stepover.scallop",
                         f"{operation.stepover:g} is not below the cutter radius {cutter.radius:g}")
