@@ -484,23 +484,21 @@ def _check_links(outcomes, verifier: Verifier, clearance, limits: Limits):
 
     for name, ta, aa, tb, ab in moves:
         s = np.linspace(0.0, 1.0, count(ta, tb))
-        # the gouge mesh of the band this move can reach (not of the whole surface)
-        near = verifier.near(np.linspace(ta, tb, len(s)), PASS_REACH * r)
 
         def pose_at(si, ta=ta, aa=aa, tb=tb, ab=ab):
             tt, ax = interpolate_tip_axis(ta, aa, tb, ab, si)
             return pose_matrices(tt, ax)
 
-        x, checks, _ = near.check_poses(pose_at, s, limits, prove_clear=True)
-        samples += len(x)
-        depth = np.maximum(checks.gouge, checks.collision)
-        # the plunge ends on the CC point and the retract starts there: that contact is
-        # the cut itself, measured with the pass
-        worst = max(worst, float(depth.max()))
-        if depth.max() > limits.gouge:
+        # on the band this move can reach (not the whole surface); the plunge ends on the
+        # CC point and the retract starts there: that contact is the cut, measured with the pass
+        n, depth, at = verifier.move_intrusion(pose_at, s, np.linspace(ta, tb, len(s)),
+                                               PASS_REACH * r, limits)
+        samples += n
+        worst = max(worst, depth)
+        if depth > limits.gouge:
             raise InfeasibleError(f"the {name} in toolpath.apt would cut into the part by "
-                                  f"{depth.max():.4g} (at {100 * x[np.argmax(depth)]:.0f}% of "
-                                  f"the move); raise output.rapid_clearance")
+                                  f"{depth:.4g} (at {100 * at:.0f}% of the move); raise "
+                                  f"output.rapid_clearance")
     return {"moves": len(moves), "samples": samples, "max_intrusion": worst}
 
 

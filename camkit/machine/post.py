@@ -91,21 +91,19 @@ def check_rapids(passes, machine: Machine, model: str, verifier, limits: Limits,
         ja, jb = passes[i].retract, passes[i + 1].approach
         s = _rapid_samples(machine, model, ja, jb, r)
         tips, _ = interpolate(machine, model, np.stack([ja, jb]), s)
-        near = verifier.near(tips, reach)
 
         def pose_at(si, ja=ja, jb=jb):
             t, a = interpolate(machine, model, np.stack([ja, jb]), si)
             return pose_matrices(t, a)
 
-        x, checks, _ = near.check_poses(pose_at, s, limits, prove_clear=True)
-        samples += len(x)
-        depth = np.maximum(checks.gouge, checks.collision)
-        worst = max(worst, float(depth.max()))
-        if depth.max() > limits.gouge:
+        n, depth, at = verifier.move_intrusion(pose_at, s, tips, reach, limits)
+        samples += n
+        worst = max(worst, depth)
+        if depth > limits.gouge:
             raise InfeasibleError(
                 f"the rapid from pass {i} to pass {i + 1} in toolpath.ngc, as the machine "
-                f"moves it ({model} interpolation), would cut into the part by {depth.max():.4g} "
-                f"(at {100 * x[np.argmax(depth)]:.0f}% of the move); raise output.rapid_clearance")
+                f"moves it ({model} interpolation), would cut into the part by {depth:.4g} "
+                f"(at {100 * at:.0f}% of the move); raise output.rapid_clearance")
     return {"moves": max(0, len(passes) - 1), "samples": samples, "max_intrusion": worst}
 
 

@@ -157,6 +157,25 @@ class Verifier:
         verifier's; ``prove_clear`` for moves away from the surface."""
         return mc.check_poses(self, pose_at, x, limits or self.limits, prove_clear)
 
+    def move_intrusion(self, pose_at, s, tips, reach: float, limits: Limits | None = None):
+        """How deep a non-cutting move (approach, retract, rapid) puts the cutter into the
+        part: the poses ``pose_at(s)`` checked on the band of the points ``tips (k, 3)``
+        along it (:meth:`near`), proven clear by FCL where they are (``prove_clear``).
+
+        Returns
+        -------
+        samples : int
+            Poses checked (refinements included).
+        depth : float
+            Deepest gouge or collision.
+        at : float
+            Move parameter of the deepest pose.
+        """
+        x, checks, _ = self.near(tips, reach).check_poses(pose_at, s, limits, prove_clear=True)
+        depth = np.maximum(checks.gouge, checks.collision)
+        k = int(np.argmax(depth))
+        return len(x), float(depth[k]), float(x[k])
+
     def verify_motion(self, motion: RationalMotion, curve: PassCurve, w_knots,
                       samples_per_segment: int, limits: Limits | None = None) -> MotionCheck:
         """Check a rational motion of one pass along its whole length
