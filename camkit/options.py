@@ -34,6 +34,9 @@ ORIENTATIONS = ("search", "curvature")
 ON_INFEASIBLE = ("error", "skip")
 #: End conditions of the C2 cubic interpolation of the poses.
 END_CONDITIONS = ("bessel", "natural")
+#: What decides the verify-and-modify loop: the sampled checks, or the certificate
+#: (a bound over the whole continuous motion, camkit.verify.certificate).
+VERIFICATIONS = ("sampled", "certified")
 SURFACE_TYPES = ("bezier", "bspline", "nurbs")
 #: Machine geometries, with LinuxCNC's kinematics names (:mod:`camkit.machine.kinematics`).
 KINEMATICS = ("xyzac-trt", "xyzbc-trt", "5axiskins")
@@ -68,6 +71,7 @@ OPERATION_DEFAULTS = {
     "on_infeasible": "error",
     "end_condition": "bessel",
     "smooth_postures": True,
+    "verification": "sampled",
     # passes planned at once on a local process pool; None: the machine's cores
     "workers": None,
 }

@@ -233,7 +233,7 @@ def run_context(config: PipelineConfig, progress: bool = False,
     stages.add("scene", t)
     settings = PassSettings(op.cc_tolerance, OrientationRules.from_operation(op),
                             op.max_iterations, op.samples_per_segment,
-                            smooth=op.smooth_postures)
+                            smooth=op.smooth_postures, verification=op.verification)
     interpolation = RationalInterpolation(op.end_condition, confirm_tolerance=apt_tol)
     return RunContext(config, verifier, settings, interpolation, apt_tol)
 
@@ -521,6 +521,7 @@ def _pass_summary(o: PassOutcome):
         "apt": {"n_goto": int(len(o.tips)), "max_gouge": a.max_gouge,
                 "max_deviation": a.max_deviation, "collisions": a.collisions,
                 "samples_checked": int(len(a.x))},
+        "certificate": None if r.certificate is None else r.certificate.as_dict(),
     }
 
 

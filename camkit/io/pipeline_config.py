@@ -19,7 +19,7 @@ Keys (``*`` = required)::
                     max_iterations int in [1, 1000]; samples_per_segment int in
                     [4, 4096]; at most 100000 passes;
                     on_infeasible error|skip; end_condition bessel|natural;
-                    smooth_postures bool; workers int in [1, 1024] (default: the
+                    smooth_postures bool; verification sampled|certified; workers int in [1, 1024] (default: the
                     machine's cores; 1 plans in this process)
     output:         dir (relative to the pipeline file; default out/<name>);
                     report bool; feedrate > 0; rapid_clearance > 0 (model units);
@@ -68,6 +68,7 @@ from camkit.options import (
     TOOL_SIDES,
     UNIT_ALIASES,
     UNITS,
+    VERIFICATIONS,
 )
 
 __all__ = ["CutterSpec", "OperationSpec", "OutputSpec", "PipelineConfig",
@@ -92,7 +93,7 @@ OPERATION_KEYS = ("strategy", "direction", "passes", "cc_tolerance", "tolerance"
                   "gouge_tolerance", "lead", "tilt", "max_lead", "max_tilt", "lead_step",
                   "tilt_step", "tool_side", "orientation", "max_iterations",
                   "samples_per_segment", "on_infeasible", "end_condition",
-                  "smooth_postures", "workers", "stepover", "region")
+                  "smooth_postures", "verification", "workers", "stepover", "region")
 OUTPUT_KEYS = ("dir", "report", "feedrate", "rapid_clearance", "gcode", "spindle_speed")
 
 
@@ -139,6 +140,7 @@ class OperationSpec:
     on_infeasible: str = OPERATION_DEFAULTS["on_infeasible"]
     end_condition: str = OPERATION_DEFAULTS["end_condition"]
     smooth_postures: bool = OPERATION_DEFAULTS["smooth_postures"]
+    verification: str = OPERATION_DEFAULTS["verification"]
     workers: int | None = OPERATION_DEFAULTS["workers"]
 
 
@@ -269,6 +271,7 @@ def _operation(ctx: Ctx, data) -> OperationSpec:
         on_infeasible=pick("on_infeasible", ON_INFEASIBLE),
         end_condition=pick("end_condition", END_CONDITIONS),
         smooth_postures=ctx.boolean(d, sec, "smooth_postures", _OP["smooth_postures"]),
+        verification=pick("verification", VERIFICATIONS),
         workers=(None if d.get("workers") is None else
                  ctx.integer(d, sec, "workers", 1, low=1, high=MAX_WORKERS)),
         stepover=_stepover(ctx, d), region=_region(ctx, d))

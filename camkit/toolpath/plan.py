@@ -27,6 +27,7 @@ from camkit.toolpath.cls import PassCLs
 from camkit.toolpath.frames import PassCurve
 from camkit.toolpath.interpolation import Interpolation, LinearPath, RationalInterpolation
 from camkit.toolpath.orientation import Orientation, OrientationRules, orient
+from camkit.verify.certificate import Certificate
 from camkit.verify.motion_check import MotionCheck
 from camkit.verify.verifier import Verifier
 
@@ -63,6 +64,11 @@ class PassSettings:
         False: keep the default posture and do not modify (the paper's Fig. 8a).
     smooth : bool
         Spread stronger postures to neighbours (:func:`_smooth`).
+    verification : str
+        ``sampled``: the sampled checks decide the loop; ``certified``: a motion they pass
+        must also be certified (:meth:`Verifier.certify`), and where it is not, the
+        witness (or the worst undecided place) becomes a supplementary CC point. The
+        certificate is computed for the final motion either way.
     """
 
     cc_tolerance: float
@@ -71,6 +77,7 @@ class PassSettings:
     samples_per_segment: int = OPERATION_DEFAULTS["samples_per_segment"]
     correct: bool = True
     smooth: bool = OPERATION_DEFAULTS["smooth_postures"]
+    verification: str = OPERATION_DEFAULTS["verification"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,6 +120,9 @@ class PassResult:
     initial_default_gouge, initial_default_collision : (m0,) ndarray
         Exact depths there at the default posture, before any correction (the paper's
         Fig. 8a).
+    certificate : Certificate or None
+        The bound over the whole continuous motion (None for a path that is not a
+        rational motion).
     """
 
     direction: str
@@ -125,6 +135,7 @@ class PassResult:
     initial_w: np.ndarray
     initial_default_gouge: np.ndarray
     initial_default_collision: np.ndarray
+    certificate: Certificate | None = None
 
     @property
     def n_modifications(self) -> int:
@@ -206,6 +217,7 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
     if settings.correct and settings.smooth:
         cls = _smooth(curve, cls, verifier, accept)
     rounds, history = [], []
+    certificate = None
     for it in range(settings.max_iterations + 1):
         cls = cls.aligned()
         path = interpolation.build(cls, radius)
@@ -219,19 +231,41 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
                      f"max gouge {check.max_gouge:.3g}, max deviation {check.max_deviation:.3g}, "
                      f"{int(pf.sum())} gouging/colliding poses, {int(ff.sum())} points out of "
                      f"tolerance")
-        if check.ok or not settings.correct:
+        certificate = None
+        if check.ok and isinstance(path, RationalMotion):
+            certificate = verifier.certify(path)
+            if progress:
+                progress(f"pass {curve.direction}={curve.at:g} round {it}: "
+                         + _certificate_line(certificate))
+        decided = (not settings.correct or
+                   (check.ok and (settings.verification == "sampled" or certificate is None
+                                  or certificate.certified)))
+        if decided:
             break
         if it == settings.max_iterations:
             raise InfeasibleError(
                 f"pass {curve.direction}={curve.at:g}: the verify-and-modify loop did not "
                 f"converge in max_iterations={settings.max_iterations}: "
-                + _worst(curve, check))
-        new_w = _supplementary(curve, interpolation, path, check, cls, radius)
+                + (_worst(curve, check) if not check.ok else _certificate_line(certificate)))
+        if check.ok:  # sampled checks pass, the certificate does not: refine where it fails
+            new_w = _at_motion(curve, interpolation, path, cls, radius,
+                               np.array([certificate.worst_x]))
+        else:
+            new_w = _supplementary(curve, interpolation, path, check, cls, radius)
         cls = cls.insert(_supplementary_cls(curve, cls, new_w, verifier, accept, rules))
         if settings.smooth:
             cls = _smooth(curve, cls, verifier, accept)
     return PassResult(curve.direction, float(curve.at), cls.on(curve).aligned(), path, check,
-                      tuple(rounds), tuple(history), initial_w, g0, c0)
+                      tuple(rounds), tuple(history), initial_w, g0, c0, certificate)
+
+
+def _certificate_line(c: Certificate) -> str:
+    """One line on a certificate."""
+    head = "certified" if c.certified else "not certified"
+    where = (f", witness {c.witness.depth:.3g} deep at x={c.witness.x:.6g}" if c.witness else
+             ("" if c.certified else f", undecided near x={c.worst_x:.6g}"))
+    return (f"{head}: gouge <= {c.gouge_bound:.3g}, collision <= {c.collision_bound:.3g} "
+            f"(limit {c.limit:.3g}){where}")
 
 
 def _supplementary_cls(curve, cls: PassCLs, new_w, verifier: Verifier, accept,
@@ -326,7 +360,20 @@ def _supplementary(curve, interpolation: Interpolation, path, check: MotionCheck
         cand_w.append(check.fit_w[ff])
         h = check.fit_h[ff]
         cand_bad.append(np.where(np.isfinite(h), h / lim.deviation, np.inf))
-    cw, cb = np.concatenate(cand_w), np.concatenate(cand_bad)
+    return _one_per_interval(w, np.concatenate(cand_w), np.concatenate(cand_bad))
+
+
+def _at_motion(curve, interpolation: Interpolation, path, cls: PassCLs, radius: float, x):
+    """Supplementary CC points where the motion is at parameters ``x (k,)``: the pass
+    curve's points nearest the poses' CC-curve points, one per CL interval."""
+    cc, seed = interpolation.contacts(path, x, cls, radius)
+    cw = curve.closest_parameter(cc, seed)
+    return _one_per_interval(cls.w, cw, np.ones(len(cw)))
+
+
+def _one_per_interval(w, cw, cb):
+    """Of candidate running parameters ``cw`` with badness ``cb``, the worst of each CL
+    interval of ``w``, kept ``MIN_GAP_FRACTION`` inside it (else its middle): ``(k,)``."""
     interval = np.clip(np.searchsorted(w, cw, side="right") - 1, 0, len(w) - 2)
     out = []
     for s in np.unique(interval):  # one per failing interval: a handful per round

@@ -11,7 +11,8 @@ benchmarks use only its methods:
 - :meth:`Verifier.check_poses`: poses along any path, FCL between samples, exact at them;
 - :meth:`Verifier.verify_motion`: a rational motion of one pass, with its fitness;
 - :meth:`Verifier.verify_polyline`: a machine's GOTO path, with its fitness;
-- :meth:`Verifier.confirm`: a passing motion again at the parameters it is written at.
+- :meth:`Verifier.confirm`: a passing motion again at the parameters it is written at;
+- :meth:`Verifier.certify`: a bound over the whole continuous motion, not samples.
 
 It is built by :func:`build_verifier`. Whatever else the cutter must not touch (a
 holder, fixtures, other patches of a part) joins here: in the scene and the exact
@@ -195,6 +196,21 @@ class Verifier:
         (:func:`camkit.verify.motion_check.verify_path`)."""
         return mc.verify_path(self, pose_at, tips, curve, limits or self.limits,
                               samples_per_move, fitness_samples)
+
+    def certify(self, motion: RationalMotion, resolution: float | None = None):
+        """A guaranteed bound on the gouge and collision of ``motion`` over its whole
+        continuous course, against the limit ``limits.gouge``
+        (:func:`camkit.verify.certificate.certify_motion`).
+
+        Returns
+        -------
+        Certificate
+        """
+        from camkit.verify.certificate import certify_motion
+
+        return certify_motion(motion, self.surface, self.cutter, self.side, self.limits.gouge,
+                              z_split=self.checker.side_z_min, resolution=resolution,
+                              distance=self.checker.distance)
 
     def confirm(self, motion: RationalMotion, curve: PassCurve, check: MotionCheck,
                 tolerance: float) -> MotionCheck:
