@@ -65,7 +65,7 @@ __all__ = ["Certificate", "Witness", "certify_motion", "CERT_RESOLUTION_FRACTION
 
 #: Refinement stops where a pair's bound is within this fraction of the limit above the
 #: deepest point already found (the bound's tightness).
-CERT_RESOLUTION_FRACTION = 0.2
+CERT_RESOLUTION_FRACTION = 0.25
 #: Surface pieces are split before pairing until their normal cones are narrower than this.
 CONE_MAX_HALF_ANGLE_DEG = 60.0
 #: Splitting rounds at most.
@@ -75,7 +75,7 @@ CERT_MAX_PAIRS = 600_000
 #: Pairs evaluated at once (temporaries of about 1 kB a pair).
 PAIR_BLOCK = 16384
 #: Undecided cutter pieces whose centres are measured per round, the worst first.
-WITNESS_PIECES = 1024
+WITNESS_PIECES = 256
 #: Floating-point margin in ulps of the scene's largest coordinate (module notes).
 FP_MARGIN_ULPS = 4096
 #: A Bezier weight counts as positive above this fraction of the segment's largest.
@@ -91,8 +91,6 @@ ZERO_NORMAL_FRACTION = 1e-12
 FLAT_FRACTION = 1e-6
 
 _SQRT_HALF = np.sqrt(0.5)
-_DEBUG = False
-_FOUND0 = 0.0
 
 
 @dataclass(frozen=True)
@@ -278,54 +276,26 @@ def _positive_segments(motion: RationalMotion):
     return np.stack(hs)[order], np.array(xs)[order]
 
 
-@dataclass
-class _Pieces:
-    """Pieces of swept cutter parts: homogeneous nets ``(m, 2n + 1, 2, 3, 4)`` and
-    parameter boxes ``(m, 6)``: ``x0, x1`` (motion), ``s0, s1`` (line), ``a0, a1`` (arc),
-    with the index of the part's cutter-frame net ``(m,)``."""
+def _halving(n):
+    """Matrices ``(L, R)`` of shape ``(n + 1, n + 1)``: the de Casteljau halves at 1/2 of a
+    degree-``n`` Bezier polygon are ``L P`` and ``R P`` (``L_ij = C(i, j) / 2^i``, ``R``
+    its mirror)."""
+    from math import comb
 
-    nets: np.ndarray
-    box: np.ndarray
-    part: np.ndarray
-
-    def take(self, idx):
-        return _Pieces(self.nets[idx], self.box[idx], self.part[idx])
-
-    @staticmethod
-    def concat(items):
-        return _Pieces(np.concatenate([i.nets for i in items]),
-                       np.concatenate([i.box for i in items]),
-                       np.concatenate([i.part for i in items]))
+    left = np.array([[comb(i, j) / 2.0 ** i if j <= i else 0.0 for j in range(n + 1)]
+                     for i in range(n + 1)])
+    return left, left[::-1, ::-1].copy()
 
 
-@dataclass
-class _Patches:
-    """Surface pieces: homogeneous nets ``(m, p + 1, q + 1, 4)``, normal nets
-    ``(m, a, b, 3)`` and parameter boxes ``(m, 4)``."""
-
-    nets: np.ndarray
-    normals: np.ndarray
-    box: np.ndarray
-
-    def take(self, idx):
-        return _Patches(self.nets[idx], self.normals[idx], self.box[idx])
-
-    @staticmethod
-    def concat(items):
-        return _Patches(np.concatenate([i.nets for i in items]),
-                        np.concatenate([i.normals for i in items]),
-                        np.concatenate([i.box for i in items]))
+_HALVINGS = {n: _halving(n) for n in range(1, 25)}
 
 
 def _split(nets, axis):
-    """De Casteljau halves of nets along ``axis`` (an axis of each net, counted from 1)."""
-    moved = np.moveaxis(nets, axis, -2)
-    shp = moved.shape
-    flat = moved.reshape(shp[:-2] + (shp[-2], -1)) if moved.ndim > 2 else moved
-    left, right = de_casteljau_split(flat, 0.5)
-    left = np.moveaxis(left.reshape(shp), -2, axis)
-    right = np.moveaxis(right.reshape(shp), -2, axis)
-    return left, right
+    """De Casteljau halves of nets along ``axis`` (an axis of each net, counted from 1):
+    one matrix product per half (exact up to rounding, as de Casteljau's steps)."""
+    left_m, right_m = _HALVINGS[nets.shape[axis] - 1]
+    moved = np.moveaxis(nets, axis, -1)
+    return (np.moveaxis(moved @ left_m.T, -1, axis), np.moveaxis(moved @ right_m.T, -1, axis))
 
 
 def _group_split(nets, axes, n_axes):
@@ -338,45 +308,44 @@ def _group_split(nets, axes, n_axes):
     return left, right
 
 
-def _thickest(flat, axis, shape):
+def _thickest(flat_t, axis, shape):
     """Net direction (1: motion, 2: line, 3: arc) along which each cutter piece's control
-    points ``(m, K, 3)`` spread most along its ``axis (m, 3)``."""
-    if len(flat) == 0:
-        return np.zeros(0, int)
-    h = np.einsum("mkc,mc->mk", flat, axis).reshape((-1,) + tuple(shape))
+    points ``(m, 3, K)`` spread most along its ``axis (m, 3)``."""
+    h = np.einsum("mck,mc->mk", flat_t, axis).reshape((-1,) + tuple(shape))
     spread = np.stack([(h.max(axis=ax) - h.min(axis=ax)).reshape(len(h), -1).max(axis=1)
                        for ax in (1, 2, 3)], axis=1)
     return np.argmax(spread, axis=1) + 1
 
 
-def _split_pieces(pc: _Pieces, axes) -> _Pieces:
-    """Every piece halved along its ``axes`` (1: motion, 2: line, 3: arc); children
-    ``[left..., right...]``."""
-    left, right = _group_split(pc.nets, axes, 3)
-    bl, br = pc.box.copy(), pc.box.copy()
-    for ax in (1, 2, 3):
+def _halve_boxes(box, axes, n_axes):
+    """Parameter boxes ``(m, 2 n_axes)`` of the halves along ``axes`` (1-based)."""
+    left, right = box.copy(), box.copy()
+    for ax in range(1, n_axes + 1):
         sel = axes == ax
         lo, hi = 2 * (ax - 1), 2 * (ax - 1) + 1
-        mid = 0.5 * (pc.box[sel, lo] + pc.box[sel, hi])
-        bl[sel, hi] = mid
-        br[sel, lo] = mid
-    return _Pieces(np.concatenate([left, right]), np.concatenate([bl, br]),
-                   np.concatenate([pc.part, pc.part]))
+        mid = 0.5 * (box[sel, lo] + box[sel, hi])
+        left[sel, hi] = mid
+        right[sel, lo] = mid
+    return np.concatenate([left, right])
 
 
-def _split_patches(pt: _Patches, axes) -> _Patches:
-    """Every surface piece halved along its ``axes`` (1: u, 2: v), net and normal net alike."""
-    left, right = _group_split(pt.nets, axes, 2)
-    nl, nr = _group_split(pt.normals, axes, 2)
-    bl, br = pt.box.copy(), pt.box.copy()
-    for ax in (1, 2):
-        sel = axes == ax
-        lo, hi = 2 * (ax - 1), 2 * (ax - 1) + 1
-        mid = 0.5 * (pt.box[sel, lo] + pt.box[sel, hi])
-        bl[sel, hi] = mid
-        br[sel, lo] = mid
-    return _Patches(np.concatenate([left, right]), np.concatenate([nl, nr]),
-                    np.concatenate([bl, br]))
+def _cutter_halves(pool, todo, axes) -> dict:
+    """Arrays of the halves of cutter pieces ``todo`` along ``axes`` (1: motion, 2: line,
+    3: arc): left halves, then right."""
+    left, right = _group_split(pool.nets[todo], axes, 3)
+    part = pool.part[todo]
+    return _cutter_arrays(np.concatenate([left, right]), _halve_boxes(pool.box[todo], axes, 3),
+                          np.concatenate([part, part]))
+
+
+def _surface_halves(pool, todo) -> dict:
+    """Arrays of the halves of surface pieces ``todo`` (net and normal net alike), along
+    the direction their ``var`` names."""
+    axes = np.argmax(pool.var[todo], axis=1) + 1
+    left, right = _group_split(pool.nets[todo], axes, 2)
+    nl, nr = _group_split(pool.normals[todo], axes, 2)
+    return _surface_arrays(np.concatenate([left, right]), np.concatenate([nl, nr]),
+                           _halve_boxes(pool.box[todo], axes, 2), pool.side, pool.domain)
 
 
 def _cones(normals, side):
@@ -402,52 +371,51 @@ def _frames(axis):
     return e1, np.cross(axis, e1)
 
 
-class _SurfaceSide:
-    """Surface pieces with their cones and extents (recomputed when split)."""
+def _surface_arrays(nets, normals, box, side, domain) -> dict:
+    """Surface pieces with what the pair tests need of them, one row per piece:
+    ``nets, normals, box``; ``dirs (m, 3, 3)`` (the cone axis and two directions across
+    it); ``lo, hi (m, 3)`` (the net's extents along them); ``cos (m,)`` (of the cone's
+    half angle); ``c_eff, s_eff (m,)`` (its cosine and sine with the edge slack); ``var
+    (m, 2)`` (where to halve it); ``root (m,)`` (False: a half of another piece)."""
+    cart = nets[..., :3] / nets[..., 3:]
+    flat = cart.reshape(len(cart), -1, 3)
+    axis, cos = _cones(normals, side)
+    e1, e2 = _frames(axis)
+    dirs = np.stack([axis, e1, e2], axis=1)
+    h = np.matmul(dirs, flat.transpose(0, 2, 1))                           # (m, 3, K)
+    ha = h[:, 0].reshape(cart.shape[:3])
+    # where to halve a piece: the direction of the net thickest along the axis, or, for a
+    # flat piece, the longer one (so that it also shrinks off the patch edge)
+    legs = [np.linalg.norm(np.diff(cart, axis=ax), axis=-1).max(axis=(1, 2)) for ax in (1, 2)]
+    thick = [np.ptp(ha, axis=ax).max(axis=1) for ax in (1, 2)]
+    var = np.stack([np.maximum(t, FLAT_FRACTION * g) for t, g in zip(thick, legs, strict=True)], axis=1)
+    # a foot on the patch edge is accepted by the sampled checks with a tangential offset
+    # up to EDGE_TANGENTIAL_FRACTION of the distance: pieces on the edge allow it
+    (u0, u1), (v0, v1) = domain
+    on_edge = (box[:, 0] <= u0) | (box[:, 1] >= u1) | (box[:, 2] <= v0) | (box[:, 3] >= v1)
+    slack = np.where(on_edge, 2.0 * EDGE_TANGENTIAL_FRACTION, 0.0)
+    return {"nets": nets, "normals": normals, "box": box, "dirs": dirs, "lo": h.min(axis=2),
+            "hi": h.max(axis=2), "cos": cos, "c_eff": cos - slack,
+            "s_eff": np.sqrt(np.clip(1.0 - cos ** 2, 0.0, 1.0)) + slack, "var": var,
+            "root": np.zeros(len(nets), bool)}
 
-    def __init__(self, patches: _Patches, side: float, domain):
-        self.p = patches
-        self.side = side
-        self.domain = domain
-        self.cart = patches.nets[..., :3] / patches.nets[..., 3:]
-        flat = self.cart.reshape(len(self.cart), -1, 3)
-        self.axis, self.cos = _cones(patches.normals, side)
-        e1, e2 = _frames(self.axis)
-        self.dirs = np.stack([self.axis, e1, e2], axis=1)                 # (m, 3, 3)
-        h = np.einsum("mkc,mdc->mdk", flat, self.dirs)
-        self.lo, self.hi = h.min(axis=2), h.max(axis=2)                     # (m, 3)
-        ha = h[:, 0].reshape(self.cart.shape[:3])
-        # where to halve a piece: the direction of the net thickest along the axis, or, for
-        # a flat piece, the longer one (so that it also shrinks off the patch edge)
-        legs = [np.linalg.norm(np.diff(self.cart, axis=ax), axis=-1).max(axis=(1, 2)) for ax in (1, 2)]
-        thick = [np.ptp(ha, axis=ax).max(axis=1) for ax in (1, 2)]
-        self.var = np.stack([np.maximum(t, FLAT_FRACTION * g) for t, g in zip(thick, legs)], axis=1)
-        # a foot on the patch edge is accepted by the sampled checks with a tangential
-        # offset up to EDGE_TANGENTIAL_FRACTION of the distance: pieces on the edge allow it
-        (u0, u1), (v0, v1) = domain
-        b = patches.box
-        on_edge = (b[:, 0] <= u0) | (b[:, 1] >= u1) | (b[:, 2] <= v0) | (b[:, 3] >= v1)
-        slack = np.where(on_edge, 2.0 * EDGE_TANGENTIAL_FRACTION, 0.0)
-        self.c_eff = self.cos - slack
-        self.s_eff = np.sqrt(np.clip(1.0 - self.cos ** 2, 0.0, 1.0)) + slack
 
-
-def _initial_patches(surface: Surface, side: float) -> _SurfaceSide:
-    """The surface's Bezier patches split until every normal cone is narrow enough."""
+def _surface_pool(surface: Surface, side: float) -> _Pool:
+    """The surface's Bezier patches, split until every normal cone is narrower than
+    ``CONE_MAX_HALF_ANGLE_DEG``; those pieces are the roots of the pool."""
     bp = bezier_patches(surface)
-    pt = _Patches(bp.nets, normal_net(bp.nets), bp.boxes)
+    pool = _Pool(_surface_arrays(bp.nets, normal_net(bp.nets), bp.boxes, side, surface.domain))
+    pool.side, pool.domain = side, surface.domain
     cos_min = np.cos(np.deg2rad(CONE_MAX_HALF_ANGLE_DEG))
-    done = []
+    ids = np.arange(pool.n)
     for _ in range(CERT_MAX_LEVELS):
-        s = _SurfaceSide(pt, side, surface.domain)
-        wide = s.cos < cos_min
-        done.append(pt.take(~wide))
+        wide = pool.cos[ids] < cos_min
+        pool.root[ids[~wide]] = True
         if not wide.any():
-            break
-        pt = _split_patches(pt.take(wide), np.argmax(s.var[wide], axis=1) + 1)
-    else:
-        raise ValueError("the surface's normals cannot be bounded (degenerate patch)")
-    return _SurfaceSide(_Patches.concat(done), side, surface.domain)
+            return pool
+        left, right = pool.halves(ids[wide], lambda todo: _surface_halves(pool, todo))
+        ids = np.concatenate([left, right])
+    raise ValueError("the surface's normals cannot be bounded (degenerate patch)")
 
 
 def _evaluate_parts(part_nets, part, s, a):
@@ -459,9 +427,9 @@ def _evaluate_parts(part_nets, part, s, a):
     return h[:, :3] / h[:, 3:]
 
 
-def _probe_points(pieces: _Pieces, cand, flat, axis, part_nets):
+def _probe_points(pool, cand, axis, shape, part_nets):
     """Where to measure cutter pieces ``cand``: the centre of each and its corner lowest
-    along ``axis`` (corners of a Bezier volume lie on it).
+    along ``axis (k, 3)`` (corners of a Bezier volume lie on it).
 
     Returns
     -------
@@ -470,66 +438,119 @@ def _probe_points(pieces: _Pieces, cand, flat, axis, part_nets):
     local : (2k, 3) ndarray
         Cutter-frame points.
     """
-    b = pieces.box[cand]
-    shape = pieces.nets.shape[1:4]
-    h = np.einsum("mkc,mc->mk", flat, axis).reshape((-1,) + tuple(shape))
+    b = pool.box[cand]
+    h = np.einsum("mck,mc->mk", pool.flat_t[cand], axis).reshape((-1,) + tuple(shape))
     corners = h[:, [0, -1]][:, :, [0, -1]][:, :, :, [0, -1]].reshape(len(h), 8)
     k = np.argmin(corners, axis=1)
-    ct, cs, ca = (k >> 2) & 1, (k >> 1) & 1, k & 1
-    fx = np.concatenate([np.full(len(b), 0.5), ct.astype(float)])
-    fs = np.concatenate([np.full(len(b), 0.5), cs.astype(float)])
-    fa = np.concatenate([np.full(len(b), 0.5), ca.astype(float)])
+    f = np.concatenate([np.full((len(b), 3), 0.5),
+                        np.stack([(k >> 2) & 1, (k >> 1) & 1, k & 1], axis=1).astype(float)])
     bb = np.concatenate([b, b])
-    x = bb[:, 0] + fx * (bb[:, 1] - bb[:, 0])
-    s = bb[:, 2] + fs * (bb[:, 3] - bb[:, 2])
-    a = bb[:, 4] + fa * (bb[:, 5] - bb[:, 4])
-    part = np.concatenate([pieces.part[cand], pieces.part[cand]])
-    return x, _evaluate_parts(part_nets, part, s, a)
+    at = bb[:, 0::2] + f * (bb[:, 1::2] - bb[:, 0::2])
+    part = np.concatenate([pool.part[cand], pool.part[cand]])
+    return at[:, 0], _evaluate_parts(part_nets, part, at[:, 1], at[:, 2])
 
 
-def _bound_parts(motion, hseg, xseg, part_nets, surf: _SurfaceSide, distance: SurfaceDistance,
-                 limit, resolution, margin) -> Bound:
-    """The refinement of the module notes for one group of cutter parts."""
+class _Pool:
+    """Pieces in growable arrays, each split at most once (its two halves memoised), so
+    that pairs sharing a piece share its halves.
+
+    ``arrays`` maps names to arrays with one row per piece; ``left`` / ``right`` hold the
+    children's indices (``-1``: not split yet).
+    """
+
+    def __init__(self, arrays: dict):
+        self.n = len(next(iter(arrays.values())))
+        self.arrays = {k: np.array(v) for k, v in arrays.items()}
+        self.left = np.full(self.n, -1)
+        self.right = np.full(self.n, -1)
+
+    def __getattr__(self, name):
+        try:
+            return self.__dict__["arrays"][name][:self.__dict__["n"]]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def _append(self, arrays: dict) -> np.ndarray:
+        k = len(next(iter(arrays.values())))
+        need = self.n + k
+        cap = len(self.left)
+        if need > cap:  # grow by doubling: amortised copies
+            new_cap = max(need, 2 * cap)
+            for name, v in self.arrays.items():
+                grown = np.empty((new_cap,) + v.shape[1:], v.dtype)
+                grown[:self.n] = v[:self.n]
+                self.arrays[name] = grown
+            for name in ("left", "right"):
+                grown = np.full(new_cap, -1)
+                grown[:self.n] = getattr(self, name)[:self.n]
+                setattr(self, name, grown)
+        for name, v in arrays.items():
+            self.arrays[name][self.n:need] = v
+        ids = np.arange(self.n, need)
+        self.n = need
+        return ids
+
+    def halves(self, ids, make):
+        """Children ``(left, right)`` of pieces ``ids``; ``make(todo)`` gives the arrays
+        of the halves of pieces not split before (left halves, then right)."""
+        todo = ids[self.left[ids] < 0]
+        if todo.size:
+            new = self._append(make(todo))
+            self.left[todo], self.right[todo] = new[:todo.size], new[todo.size:]
+        return self.left[ids], self.right[ids]
+
+
+def _cutter_arrays(nets, box, part) -> dict:
+    cart = nets[..., :3] / nets[..., 3:]
+    flat_t = np.ascontiguousarray(cart.reshape(len(cart), -1, 3).transpose(0, 2, 1))
+    return {"nets": nets, "box": box, "part": part, "flat_t": flat_t}
+
+
+def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDistance,
+                 limit, resolution, margin, known=0.0) -> Bound:
+    """The refinement of the module notes for one group of cutter parts.
+
+    ``surf`` is the pool of surface pieces (:func:`_surface_pool`), shared by the groups;
+    ``known`` a depth already measured on these parts (a lower bound of their maximum).
+    """
     m, k = len(hseg), len(part_nets)
     nets = np.einsum("skij,pabj->spkabi", hseg, part_nets).reshape(m * k, hseg.shape[1], 2, 3, 4)
     box = np.zeros((m * k, 6))
     box[:, 0] = np.repeat(xseg[:, 0], k)
     box[:, 1] = np.repeat(xseg[:, 1], k)
     box[:, 3] = box[:, 5] = 1.0
-    pieces = _Pieces(nets, box, np.tile(np.arange(k), m))
-    ia = np.repeat(np.arange(len(pieces.nets)), len(surf.cos))
-    js = np.tile(np.arange(len(surf.cos)), len(pieces.nets))
-    found, witness, settled, pairs = _FOUND0, None, 0.0, 0
+    pool = _Pool(_cutter_arrays(nets, box, np.tile(np.arange(k), m)))
+    shape = nets.shape[1:4]
+    roots = np.flatnonzero(surf.root)
+    ia = np.repeat(np.arange(pool.n), roots.size)
+    js = np.tile(roots, pool.n)
+    found, witness, settled, pairs = float(known), None, 0.0, 0
     worst_x, decided = None, True
+    delta = np.zeros(0)
     for _level in range(CERT_MAX_LEVELS):
-        if ia.size == 0:
-            break
         pairs += ia.size
-        cart = pieces.nets[..., :3] / pieces.nets[..., 3:]
-        flat = cart.reshape(len(cart), -1, 3)
+        flat_t, dirs, s_lo, s_hi = pool.flat_t, surf.dirs, surf.lo, surf.hi
+        c_eff, s_eff = surf.c_eff, surf.s_eff
         delta = np.empty(ia.size)
         ext_a = np.empty(ia.size)
         alive = np.empty(ia.size, bool)
-        for b0 in range(0, ia.size, PAIR_BLOCK):  # blocks keep the (pairs, 42, 3) temporaries small
+        for b0 in range(0, ia.size, PAIR_BLOCK):  # blocks keep the (pairs, 3, K) temporaries small
             sl = slice(b0, b0 + PAIR_BLOCK)
             a_idx, s_idx = ia[sl], js[sl]
-            h = np.einsum("pkc,pdc->pdk", flat[a_idx], surf.dirs[s_idx])   # (P, 3, K)
+            h = np.matmul(dirs[s_idx], flat_t[a_idx])                      # (P, 3, K)
             lo, hi = h.min(axis=2), h.max(axis=2)
-            d = (surf.hi[s_idx, 0] - lo[:, 0] + margin) / surf.c_eff[s_idx]
-            reach = np.maximum(d, 0.0) * surf.s_eff[s_idx] + margin
-            apart = ((lo[:, 1:] > surf.hi[s_idx, 1:] + reach[:, None])
-                     | (hi[:, 1:] < surf.lo[s_idx, 1:] - reach[:, None])).any(axis=1)
+            d = (s_hi[s_idx, 0] - lo[:, 0] + margin) / c_eff[s_idx]
+            reach = np.maximum(d, 0.0) * s_eff[s_idx] + margin
+            apart = ((lo[:, 1:] > s_hi[s_idx, 1:] + reach[:, None])
+                     | (hi[:, 1:] < s_lo[s_idx, 1:] - reach[:, None])).any(axis=1)
             delta[sl], ext_a[sl] = d, hi[:, 0] - lo[:, 0]
             alive[sl] = (d > 0.0) & ~apart
         ia, js, delta, ext_a = ia[alive], js[alive], delta[alive], ext_a[alive]
         open_ = delta > min(found + resolution, limit)
-        # measure the worst undecided pieces' centres: the witness search
-        if open_.any():
-            order = np.argsort(-delta[open_])
-            top = order[:WITNESS_PIECES]
-            cand, first = np.unique(ia[open_][top], return_index=True)
-            xc, local = _probe_points(pieces, cand, flat[cand], surf.dirs[js[open_][top][first], 0],
-                                      part_nets)
+        if open_.any():  # measure the worst undecided pieces: the witness search
+            order = np.flatnonzero(open_)[np.argsort(-delta[open_])]
+            cand, first = np.unique(ia[order[:WITNESS_PIECES]], return_index=True)
+            xc, local = _probe_points(pool, cand, dirs[js[order[first]], 0], shape, part_nets)
             world = motion.transform(xc, local)
             sd, uv = distance(world)
             depth = np.where(np.isfinite(sd), np.maximum(-sd, 0.0), 0.0)
@@ -538,43 +559,32 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _SurfaceSide, distance: Su
                 found = float(depth[j])
                 witness = Witness(float(xc[j]), tuple(map(float, local[j])),
                                   tuple(map(float, world[j])), found, tuple(map(float, uv[j])))
-            worst_x = float(pieces.box[ia[open_][order[0]], :2].mean())
+            worst_x = float(pool.box[ia[order[0]], :2].mean())
             open_ = delta > min(found + resolution, limit)
         if found > limit:
             break
         if (~open_).any():
             settled = max(settled, float(delta[~open_].max()))
         ia, js, delta, ext_a = ia[open_], js[open_], delta[open_], ext_a[open_]
-        if _DEBUG:
-            print(_level, pairs, "alive", int(alive.sum()), "open", ia.size, "pieces", len(pieces.nets), len(surf.cos), "found", found)
-            if _level in (20, 28, 34):
-                bb = pieces.box[ia]
-                print("  part", np.bincount(pieces.part[ia]), "dx", np.percentile(bb[:,1]-bb[:,0], [5,50,95]), "ds", np.percentile(bb[:,3]-bb[:,2], [5,50,95]), "da", np.percentile(bb[:,5]-bb[:,4], [5,50,95]))
-                sb = surf.p.box[js]
-                print("  S du", np.percentile(sb[:,1]-sb[:,0], [5,50,95]), "dv", np.percentile(sb[:,3]-sb[:,2], [5,50,95]), "ext_a", np.percentile(ext_a,[5,50,95]), "S ext", np.percentile(surf.hi[js,0]-surf.lo[js,0],[5,50,95]), "delta", np.percentile(delta,[5,50,95]))
-                print("  S per A", np.bincount(np.unique(np.stack([ia,js],1),axis=0)[:,0]).max(), "unique A", np.unique(ia).size, "unique S", np.unique(js).size)
         if ia.size == 0:
             break
         if ia.size > CERT_MAX_PAIRS:
             decided = False
             break
-        # split the thicker side of each open pair
-        s_thick = (surf.hi[js, 0] - surf.lo[js, 0]) + delta * (1.0 - surf.c_eff[js])
-        split_a = ext_a >= s_thick
-        # each cutter piece is halved where its hull is thickest along its worst pair's axis
-        by_delta = np.argsort(-delta[split_a], kind="stable")
-        ua, first = np.unique(ia[split_a][by_delta], return_index=True)
-        axes_a = _thickest(flat[ua], surf.dirs[js[split_a][by_delta][first], 0], pieces.nets.shape[1:4])
-        ua, inv_a = np.unique(ia[split_a], return_inverse=True)      # cutter pieces split
-        ka, kinv_a = np.unique(ia[~split_a], return_inverse=True)    # ... kept whole
-        us, inv_s = np.unique(js[~split_a], return_inverse=True)     # surface pieces split
-        ks, kinv_s = np.unique(js[split_a], return_inverse=True)     # ... kept whole
-        pieces = _Pieces.concat([pieces.take(ka)] + ([_split_pieces(pieces.take(ua), axes_a)] if ua.size else []))
-        surf = _SurfaceSide(_Patches.concat([surf.p.take(ks)]
-                                            + ([_split_patches(surf.p.take(us), np.argmax(surf.var[us], axis=1) + 1)] if us.size else [])),
-                            surf.side, surf.domain)
-        ia = np.concatenate([ka.size + inv_a, ka.size + ua.size + inv_a, kinv_a, kinv_a])
-        js = np.concatenate([kinv_s, kinv_s, ks.size + inv_s, ks.size + us.size + inv_s])
+        # split the side of each open pair that is thicker along the pair's axis
+        split_a = ext_a >= (s_hi[js, 0] - s_lo[js, 0]) + delta * (1.0 - c_eff[js])
+        ga = np.flatnonzero(split_a)
+        gs = np.flatnonzero(~split_a)
+        # a cutter piece is halved where its hull is thickest along its worst pair's axis
+        by_delta = ga[np.argsort(-delta[ga], kind="stable")]
+        ua, first = np.unique(ia[by_delta], return_index=True)
+        axis_of = np.zeros((pool.n, 3))
+        axis_of[ua] = dirs[js[by_delta[first]], 0]
+        la, ra = pool.halves(ia[ga], lambda todo, axis_of=axis_of, flat_t=flat_t: _cutter_halves(
+            pool, todo, _thickest(flat_t[todo], axis_of[todo], shape)))
+        ls, rs = surf.halves(js[gs], lambda todo: _surface_halves(surf, todo))
+        ia = np.concatenate([la, ra, ia[gs], ia[gs]])
+        js = np.concatenate([js[ga], js[ga], ls, rs])
     else:
         decided = False
     bound = max(settled, float(delta.max()) if delta.size else 0.0, found)
@@ -622,7 +632,7 @@ def certify_motion(motion: RationalMotion, surface: Surface, cutter: FlatEndCutt
     scale = max(float(np.abs(surface.control_points).max()), float(np.abs(tips).max()),
                 cutter.length + cutter.radius)
     margin = FP_MARGIN_ULPS * np.finfo(float).eps * scale
-    surf = _initial_patches(surface, side)
+    surf = _surface_pool(surface, side)
     bottom, top = cutter_parts(cutter, z_split)
     g = _bound_parts(motion, hseg, xseg, bottom, surf, distance, limit, resolution, margin)
     c = _bound_parts(motion, hseg, xseg, top, surf, distance, limit, resolution, margin)
