@@ -19,8 +19,9 @@ Keys (``*`` = required)::
                     max_iterations int in [1, 1000]; samples_per_segment int in
                     [4, 4096]; at most 100000 passes;
                     on_infeasible error|skip; end_condition bessel|natural;
-                    smooth_postures bool; verification sampled|certified; workers int in [1, 1024] (default: the
-                    machine's cores; 1 plans in this process)
+                    smooth_postures bool; verification sampled|certified; workers
+                    int in [1, 1024] (default: the machine's cores; 1 plans in this
+                    process)
     output:         dir (relative to the pipeline file; default out/<name>);
                     report bool; feedrate > 0; rapid_clearance > 0 (model units);
                     gcode linuxcnc|linuxcnc-tcp|fanuc-tcp (needs machine) and

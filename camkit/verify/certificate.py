@@ -23,14 +23,20 @@ angle ``beta`` and ``c = cos beta > 0``: ``a . (q - p) = delta a . n >= delta c`
 
 and along any ``e`` perpendicular to ``a``, ``|e . (p - q)| <= delta sin beta``: a pair
 whose extents along ``e`` are further apart than ``Delta sin beta`` has no such point.
+Within that window across ``a``, the cutter piece also lies in a slab ``|m . p - d| <=
+w`` (``m`` the least direction of its control points), which puts a plane under it over
+the window: ``a . p >= (d - w - max_window(m_1 x + m_2 y)) / m_0`` in the pair's frame
+(where ``m_0 = m . a`` is not small), a tighter ``min_D a . p`` for a tilted flat piece.
 Every foot point lies on some surface piece and every cutter point on some cutter
 piece, so the largest ``Delta`` over the pairs not ruled out bounds the depth of every
 point of the swept part. Undecided pairs (``Delta`` above what is already known to be
-reached plus ``resolution``) are split (de Casteljau, exact), the cutter piece or the
-surface piece, whichever hull is thicker along ``a``, until each pair is ruled out or
-decided. Meanwhile the centre of each undecided cutter piece is measured exactly (the
-motion's pose, the sampled checks' signed distance): the deepest such point is a
-witness, and once it is beyond the limit the motion is not certified.
+reached plus ``resolution``, or above the limit) are split (de Casteljau, exact): first
+whichever piece is more than ``LOCALITY`` times as wide across, else the one that adds
+more to the bound (the surface piece's thickness along ``a``, the cutter piece's slab
+thickness), each halved once and shared by all its pairs. Meanwhile the centres and
+lowest corners of the worst undecided cutter pieces are measured exactly (the motion's
+pose, the sampled checks' signed distance): the deepest such point is a witness, and
+once it is beyond the limit the motion is not certified.
 
 ``gouge_bound`` covers the bottom face and the side up to the sampled checks' lowest
 side circle (``InterferenceChecker.side_z_min``: the region the rim stands for);
@@ -55,6 +61,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from camkit.cutter import FlatEndCutter
+from camkit.errors import MotionError
 from camkit.geometry.bezier_patches import bezier_patches, normal_net
 from camkit.geometry.surface import Surface
 from camkit.motion.bezier import de_casteljau_split
@@ -86,6 +93,15 @@ MAX_WEIGHT_SPLITS = 16
 #: piece's cone (they add nothing to a non-negative combination).
 ZERO_NORMAL_FRACTION = 1e-12
 
+#: A piece more than this many times as wide across as its partner is halved first.
+LOCALITY = 2.0
+#: The window bound of a pair uses the cutter piece's slab only where the slab's normal
+#: is at least this close to the surface piece's axis (the bound divides by it).
+MIN_SLAB_COSINE = 0.1
+#: Piece pools start with room for ``POOL_GROWTH`` times their first pieces plus
+#: ``POOL_MIN_CAPACITY``, and grow by ``POOL_GROWTH`` when full.
+POOL_GROWTH = 4
+POOL_MIN_CAPACITY = 4096
 #: A surface piece thinner along its axis than this fraction of its control legs is
 #: halved across its longer side instead.
 FLAT_FRACTION = 1e-6
@@ -266,8 +282,9 @@ def _positive_segments(motion: RationalMotion):
                 xs.append((x0, x1))
                 continue
             if depth >= MAX_WEIGHT_SPLITS:
-                raise ValueError(f"motion weights on [{x0:.6g}, {x1:.6g}] stay non-positive: "
-                                 "the motion is near-singular there")
+                raise MotionError(f"motion weights on [{x0:.6g}, {x1:.6g}] stay non-positive "
+                                  f"after {MAX_WEIGHT_SPLITS} halvings: the motion is "
+                                  "near-singular there")
             left, right = de_casteljau_split(h.reshape(shape[0], 16), 0.5)
             xm = 0.5 * (x0 + x1)
             stack += [(right.reshape(shape), xm, x1, depth + 1),
@@ -427,6 +444,18 @@ def _evaluate_parts(part_nets, part, s, a):
     return h[:, :3] / h[:, 3:]
 
 
+def _slabs(flat_t):
+    """The thinnest-fitting slab of each piece's control points ``(m, 3, K)``: unit
+    normals ``(m, 3)`` (the covariance's least direction), mid-plane offsets ``(m,)`` and
+    half-widths ``(m,)``; the hull, and so the piece, lies in ``|n . p - d| <= w``."""
+    d = flat_t - flat_t.mean(axis=2, keepdims=True)
+    _, vec = np.linalg.eigh(np.matmul(d, d.transpose(0, 2, 1)))
+    n = vec[:, :, 0]
+    h = np.einsum("mck,mc->mk", flat_t, n)
+    lo, hi = h.min(axis=1), h.max(axis=1)
+    return n, 0.5 * (lo + hi), 0.5 * (hi - lo)
+
+
 def _probe_points(pool, cand, axis, shape, part_nets):
     """Where to measure cutter pieces ``cand``: the centre of each and its corner lowest
     along ``axis (k, 3)`` (corners of a Bezier volume lie on it).
@@ -459,10 +488,14 @@ class _Pool:
     """
 
     def __init__(self, arrays: dict):
-        self.n = len(next(iter(arrays.values())))
-        self.arrays = {k: np.array(v) for k, v in arrays.items()}
-        self.left = np.full(self.n, -1)
-        self.right = np.full(self.n, -1)
+        self.n = n = len(next(iter(arrays.values())))
+        cap = POOL_GROWTH * n + POOL_MIN_CAPACITY
+        self.arrays = {}
+        for k, v in arrays.items():
+            self.arrays[k] = np.empty((cap,) + np.shape(v)[1:], np.asarray(v).dtype)
+            self.arrays[k][:n] = v
+        self.left = np.full(cap, -1)
+        self.right = np.full(cap, -1)
 
     def __getattr__(self, name):
         try:
@@ -475,7 +508,7 @@ class _Pool:
         need = self.n + k
         cap = len(self.left)
         if need > cap:  # grow by doubling: amortised copies
-            new_cap = max(need, 2 * cap)
+            new_cap = max(need, POOL_GROWTH * cap)
             for name, v in self.arrays.items():
                 grown = np.empty((new_cap,) + v.shape[1:], v.dtype)
                 grown[:self.n] = v[:self.n]
@@ -503,7 +536,9 @@ class _Pool:
 def _cutter_arrays(nets, box, part) -> dict:
     cart = nets[..., :3] / nets[..., 3:]
     flat_t = np.ascontiguousarray(cart.reshape(len(cart), -1, 3).transpose(0, 2, 1))
-    return {"nets": nets, "box": box, "part": part, "flat_t": flat_t}
+    n, d, w = _slabs(flat_t)
+    return {"nets": nets, "box": box, "part": part, "flat_t": flat_t, "slab_n": n,
+            "slab_d": d, "slab_w": w}
 
 
 def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDistance,
@@ -530,6 +565,8 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
     for _level in range(CERT_MAX_LEVELS):
         pairs += ia.size
         flat_t, dirs, s_lo, s_hi = pool.flat_t, surf.dirs, surf.lo, surf.hi
+        slab_n, slab_d, slab_w = pool.slab_n, pool.slab_d, pool.slab_w
+        lat = np.empty(ia.size)
         c_eff, s_eff = surf.c_eff, surf.s_eff
         delta = np.empty(ia.size)
         ext_a = np.empty(ia.size)
@@ -543,9 +580,26 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
             reach = np.maximum(d, 0.0) * s_eff[s_idx] + margin
             apart = ((lo[:, 1:] > s_hi[s_idx, 1:] + reach[:, None])
                      | (hi[:, 1:] < s_lo[s_idx, 1:] - reach[:, None])).any(axis=1)
-            delta[sl], ext_a[sl] = d, hi[:, 0] - lo[:, 0]
+            # the window: only cutter points within reach of the surface piece across its
+            # axis matter, and over that window the piece's slab lies above a plane
+            win_lo = np.maximum(lo[:, 1:], s_lo[s_idx, 1:] - reach[:, None])
+            win_hi = np.minimum(hi[:, 1:], s_hi[s_idx, 1:] + reach[:, None])
+            mm = np.einsum("pc,pdc->pd", slab_n[a_idx], dirs[s_idx])       # slab normal, pair frame
+            sign = np.where(mm[:, 0] < 0.0, -1.0, 1.0)
+            mm = mm * sign[:, None]
+            flat_ok = (mm[:, 0] > MIN_SLAB_COSINE) & ~apart
+            m0 = np.where(flat_ok, mm[:, 0], 1.0)
+            rise = np.maximum(mm[:, 1:] * win_lo, mm[:, 1:] * win_hi).sum(axis=1)
+            floor = (slab_d[a_idx] * sign - slab_w[a_idx] - rise - margin) / m0
+            low = np.where(flat_ok, np.maximum(lo[:, 0], floor), lo[:, 0])
+            d = (s_hi[s_idx, 0] - low + margin) / c_eff[s_idx]
+            # what the cutter piece adds to the bound: its slab's thickness where the
+            # window bound holds (a flat piece adds nothing), else its thickness along the axis
+            ext = np.where(flat_ok, 2.0 * slab_w[a_idx] / m0, hi[:, 0] - lo[:, 0])
+            lat[sl] = (hi[:, 1:] - lo[:, 1:]).max(axis=1)
+            delta[sl], ext_a[sl] = d, ext
             alive[sl] = (d > 0.0) & ~apart
-        ia, js, delta, ext_a = ia[alive], js[alive], delta[alive], ext_a[alive]
+        ia, js, delta, ext_a, lat = ia[alive], js[alive], delta[alive], ext_a[alive], lat[alive]
         open_ = delta > min(found + resolution, limit)
         if open_.any():  # measure the worst undecided pieces: the witness search
             order = np.flatnonzero(open_)[np.argsort(-delta[open_])]
@@ -565,7 +619,7 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
             break
         if (~open_).any():
             settled = max(settled, float(delta[~open_].max()))
-        ia, js, delta, ext_a = ia[open_], js[open_], delta[open_], ext_a[open_]
+        ia, js, delta, ext_a, lat = ia[open_], js[open_], delta[open_], ext_a[open_], lat[open_]
         if ia.size == 0:
             break
         if ia.size > CERT_MAX_PAIRS:
@@ -573,6 +627,9 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
             break
         # split the side of each open pair that is thicker along the pair's axis
         split_a = ext_a >= (s_hi[js, 0] - s_lo[js, 0]) + delta * (1.0 - c_eff[js])
+        # ... but first keep the two about the same size across (a wide piece meets many)
+        lat_s = (s_hi[js, 1:] - s_lo[js, 1:]).max(axis=1)
+        split_a = np.where(lat > LOCALITY * lat_s, True, np.where(lat_s > LOCALITY * lat, False, split_a))
         ga = np.flatnonzero(split_a)
         gs = np.flatnonzero(~split_a)
         # a cutter piece is halved where its hull is thickest along its worst pair's axis
