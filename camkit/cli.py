@@ -33,13 +33,15 @@ from pathlib import Path
 
 from camkit import __version__, interrupt
 from camkit.errors import CamkitError
-from camkit.options import BAND_GOUGES, BAND_RADIUS_DIVISOR, BAND_TOLERANCES, OPERATION_DEFAULTS
+from camkit.options import BAND_GOUGES, BAND_RADIUS_DIVISOR, BAND_TOLERANCES, OPERATION_DEFAULTS, TOOL_SIDES
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_INTERNAL", "EXIT_INTERRUPTED",
            "ERROR_LOG_NAME"]
 
 EXIT_OK = 0
 EXIT_USAGE = 2
+#: ``camkit certify``: a bound beyond the limit (as for a part that cannot be machined).
+EXIT_NOT_CERTIFIED = 3
 EXIT_INTERNAL = 4
 EXIT_INTERRUPTED = 130
 ERROR_LOG_NAME = "camkit-error.log"
@@ -105,6 +107,25 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument("--out", metavar="DIR", default="verify_out",
                      help="output directory (default ./verify_out)")
     ver.add_argument("--quiet", action="store_true", help="no progress and no summary line")
+    cert = sub.add_parser(
+        "certify", help="bound the gouge and collision of a motion.json over its whole "
+                        "continuous motion",
+        description="Certify every pass of a motion.json (camkit's exact rational motion) "
+                    "against a surface: an upper bound on the depth of the bottom (gouge) "
+                    "and of the side and top (collision) in the part over the whole "
+                    "motion, not at samples. Exit 0 if every bound is within the gouge "
+                    "tolerance, 3 if not (with a witness point beyond it when one was found).")
+    cert.add_argument("--surface", required=True, metavar="S.json", help="the surface file")
+    cert.add_argument("--motion", required=True, metavar="motion.json", help="the motion file")
+    cert.add_argument("--radius", required=True, type=float, metavar="R", help="cutter radius")
+    cert.add_argument("--length", required=True, type=float, metavar="L", help="cutter length")
+    cert.add_argument("--gouge-tolerance", type=float, default=gouge, metavar="G",
+                      help=f"the limit of both bounds (default {gouge:g})")
+    cert.add_argument("--tool-side", default=OPERATION_DEFAULTS["tool_side"],
+                      choices=TOOL_SIDES, help="which side of the surface the tool is on "
+                                               "(default auto: the side facing +Z)")
+    cert.add_argument("--json", action="store_true",
+                      help="print the certificate object (JSON) to stdout instead of lines")
     return parser
 
 
@@ -174,6 +195,27 @@ def _cmd_verify(args, state: _State) -> int:
     return EXIT_OK
 
 
+def _cmd_certify(args) -> int:
+    import json
+
+    from camkit.verify.certify_files import certify_files
+
+    res = certify_files(args.surface, args.motion, args.radius, args.length,
+                        gouge_tolerance=args.gouge_tolerance, tool_side=args.tool_side)
+    if args.json:
+        print(json.dumps(res, indent=1), flush=True)
+    else:
+        for p in res["passes"]:
+            w = p["witness"]
+            tail = (f"; witness {w['depth']:.4g} deep at x={w['x']:.6g}, point "
+                    f"({', '.join(f'{c:.4f}' for c in w['point'])})" if w else "")
+            print(f"{PROG}: certify pass {p['direction']}={p['at']:g}: "
+                  f"{'certified' if p['certified'] else 'NOT certified'}, gouge <= "
+                  f"{p['gouge_bound']:.4g}, collision <= {p['collision_bound']:.4g} (limit "
+                  f"{p['limit']:g}, {p['pieces']} pairs, {p['seconds']:.2f} s){tail}", flush=True)
+    return EXIT_OK if res["certified"] else EXIT_NOT_CERTIFIED
+
+
 def _write_log(state: _State, text: str) -> Path | None:
     candidates = []
     if state.out_dir is not None:
@@ -218,6 +260,8 @@ def main(argv=None) -> int:
             return _cmd_run(args, state)
         if args.command == "verify":
             return _cmd_verify(args, state)
+        if args.command == "certify":
+            return _cmd_certify(args)
         parser.error(f"unknown command {args.command!r}")  # pragma: no cover
     except CamkitError as e:
         _eprint(f"{PROG}: error: {_one_line(e)}")

@@ -24,6 +24,9 @@ from camkit.geometry.surface import Surface
 
 __all__ = ["BezierPatches", "bezier_patches", "normal_net", "bernstein_product"]
 
+#: Spans narrower than this fraction of the domain are left out (see :func:`_extract`).
+MIN_SPAN_FRACTION = 1e-12
+
 
 @dataclass(frozen=True, eq=False)
 class BezierPatches:
@@ -42,8 +45,8 @@ class BezierPatches:
 
 
 def _extract(knots, coef, degree):
-    """Bezier pieces along axis 0 of ``coef``: ``(spans, degree + 1, ...)`` and the span
-    breakpoints."""
+    """Bezier pieces along axis 0 of ``coef``: ``(spans, degree + 1, ...)`` and the spans'
+    parameter ranges ``(spans, 2)``."""
     from scipy.interpolate import BSpline
 
     spline = BSpline(np.asarray(knots, float), np.asarray(coef, float), degree, extrapolate=False)
@@ -56,7 +59,10 @@ def _extract(knots, coef, degree):
     spans = len(breaks) - 1
     # after insertion the net is the spans' Bezier nets sharing end points
     idx = np.arange(spans)[:, None] * degree + np.arange(degree + 1)[None, :]
-    return c[idx], breaks
+    # a span between two knots a rounding apart (0.15 and 0.15000000000000002) is a
+    # curve, not a patch: its points are its neighbours' edge to within that rounding
+    keep = np.diff(breaks) > MIN_SPAN_FRACTION * (breaks[-1] - breaks[0])
+    return c[idx][keep], np.stack([breaks[:-1], breaks[1:]], axis=1)[keep]
 
 
 def bezier_patches(surface: Surface) -> BezierPatches:
@@ -73,9 +79,9 @@ def bezier_patches(surface: Surface) -> BezierPatches:
     cu, bu = _extract(surface.knots_u, hom, p)                          # (su, p+1, nv, 4)
     cv, bv = _extract(surface.knots_v, np.moveaxis(cu, 2, 0), q)         # (sv, q+1, su, p+1, 4)
     nets = np.transpose(cv, (2, 0, 3, 1, 4))                            # (su, sv, p+1, q+1, 4)
-    su, sv = len(bu) - 1, len(bv) - 1
-    boxes = np.stack(np.broadcast_arrays(bu[:-1, None], bu[1:, None], bv[None, :-1],
-                                         bv[None, 1:]), axis=-1)
+    su, sv = len(bu), len(bv)
+    boxes = np.stack(np.broadcast_arrays(bu[:, None, 0], bu[:, None, 1], bv[None, :, 0],
+                                         bv[None, :, 1]), axis=-1)
     return BezierPatches(np.ascontiguousarray(nets.reshape(su * sv, p + 1, q + 1, 4)),
                          boxes.reshape(su * sv, 4).astype(float))
 

@@ -61,7 +61,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from camkit.cutter import FlatEndCutter
-from camkit.errors import MotionError
+from camkit.errors import InfeasibleError, MotionError
 from camkit.geometry.bezier_patches import bezier_patches, normal_net
 from camkit.geometry.surface import Surface
 from camkit.motion.bezier import de_casteljau_split
@@ -75,14 +75,18 @@ __all__ = ["Certificate", "Witness", "certify_motion", "CERT_RESOLUTION_FRACTION
 CERT_RESOLUTION_FRACTION = 0.25
 #: Surface pieces are split before pairing until their normal cones are narrower than this.
 CONE_MAX_HALF_ANGLE_DEG = 60.0
+#: Halvings of a surface piece at most while its normal cone is too wide.
+CONE_MAX_SPLITS = 16
 #: Splitting rounds at most.
 CERT_MAX_LEVELS = 64
 #: Live (cutter piece, surface piece) pairs at most in one round; more: undecided.
 CERT_MAX_PAIRS = 600_000
+#: Pairs examined in all rounds at most (per group of cutter parts); more: undecided.
+CERT_MAX_TOTAL_PAIRS = 4_000_000
 #: Pairs evaluated at once (temporaries of about 1 kB a pair).
 PAIR_BLOCK = 16384
 #: Undecided cutter pieces whose centres are measured per round, the worst first.
-WITNESS_PIECES = 256
+WITNESS_PIECES = 512
 #: Floating-point margin in ulps of the scene's largest coordinate (module notes).
 FP_MARGIN_ULPS = 4096
 #: A Bezier weight counts as positive above this fraction of the segment's largest.
@@ -351,8 +355,9 @@ def _cutter_halves(pool, todo, axes) -> dict:
     3: arc): left halves, then right."""
     left, right = _group_split(pool.nets[todo], axes, 3)
     part = pool.part[todo]
+    near = pool.nearest[todo]
     return _cutter_arrays(np.concatenate([left, right]), _halve_boxes(pool.box[todo], axes, 3),
-                          np.concatenate([part, part]))
+                          np.concatenate([part, part]), np.concatenate([near, near]))
 
 
 def _surface_halves(pool, todo) -> dict:
@@ -425,14 +430,18 @@ def _surface_pool(surface: Surface, side: float) -> _Pool:
     pool.side, pool.domain = side, surface.domain
     cos_min = np.cos(np.deg2rad(CONE_MAX_HALF_ANGLE_DEG))
     ids = np.arange(pool.n)
-    for _ in range(CERT_MAX_LEVELS):
+    for _ in range(CONE_MAX_SPLITS):
         wide = pool.cos[ids] < cos_min
         pool.root[ids[~wide]] = True
         if not wide.any():
             return pool
         left, right = pool.halves(ids[wide], lambda todo: _surface_halves(pool, todo))
         ids = np.concatenate([left, right])
-    raise ValueError("the surface's normals cannot be bounded (degenerate patch)")
+    u0, u1, v0, v1 = pool.box[ids[pool.cos[ids] < cos_min][0]]
+    raise InfeasibleError(
+        f"surface '{surface.name}': its normals cannot be bounded near (u, v) = "
+        f"({0.5 * (u0 + u1):.6g}, {0.5 * (v0 + v1):.6g}) after {CONE_MAX_SPLITS} halvings "
+        "(the patch is degenerate there): no certificate")
 
 
 def _evaluate_parts(part_nets, part, s, a):
@@ -533,20 +542,20 @@ class _Pool:
         return self.left[ids], self.right[ids]
 
 
-def _cutter_arrays(nets, box, part) -> dict:
+def _cutter_arrays(nets, box, part, nearest=None) -> dict:
     cart = nets[..., :3] / nets[..., 3:]
     flat_t = np.ascontiguousarray(cart.reshape(len(cart), -1, 3).transpose(0, 2, 1))
     n, d, w = _slabs(flat_t)
     return {"nets": nets, "box": box, "part": part, "flat_t": flat_t, "slab_n": n,
-            "slab_d": d, "slab_w": w}
+            "slab_d": d, "slab_w": w,
+            "nearest": np.full(len(nets), np.inf) if nearest is None else nearest}
 
 
 def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDistance,
-                 limit, resolution, margin, known=0.0) -> Bound:
+                 limit, resolution, margin, max_pairs) -> Bound:
     """The refinement of the module notes for one group of cutter parts.
 
-    ``surf`` is the pool of surface pieces (:func:`_surface_pool`), shared by the groups;
-    ``known`` a depth already measured on these parts (a lower bound of their maximum).
+    ``surf`` is the pool of surface pieces (:func:`_surface_pool`), shared by the groups.
     """
     m, k = len(hseg), len(part_nets)
     nets = np.einsum("skij,pabj->spkabi", hseg, part_nets).reshape(m * k, hseg.shape[1], 2, 3, 4)
@@ -559,7 +568,7 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
     roots = np.flatnonzero(surf.root)
     ia = np.repeat(np.arange(pool.n), roots.size)
     js = np.tile(roots, pool.n)
-    found, witness, settled, pairs = float(known), None, 0.0, 0
+    found, witness, settled, pairs = 0.0, None, 0.0, 0
     worst_x, decided = None, True
     delta = np.zeros(0)
     for _level in range(CERT_MAX_LEVELS):
@@ -567,6 +576,7 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
         flat_t, dirs, s_lo, s_hi = pool.flat_t, surf.dirs, surf.lo, surf.hi
         slab_n, slab_d, slab_w = pool.slab_n, pool.slab_d, pool.slab_w
         lat = np.empty(ia.size)
+        near_lo = np.empty(ia.size)
         c_eff, s_eff = surf.c_eff, surf.s_eff
         delta = np.empty(ia.size)
         ext_a = np.empty(ia.size)
@@ -599,15 +609,40 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
             lat[sl] = (hi[:, 1:] - lo[:, 1:]).max(axis=1)
             delta[sl], ext_a[sl] = d, ext
             alive[sl] = (d > 0.0) & ~apart
-        ia, js, delta, ext_a, lat = ia[alive], js[alive], delta[alive], ext_a[alive], lat[alive]
+            # a foot on this surface piece is at least this far from the cutter piece
+            gap = np.maximum(np.maximum(lo - s_hi[s_idx], s_lo[s_idx] - hi), 0.0)
+            near_lo[sl] = np.sqrt((gap ** 2).sum(axis=1)) - margin
+        # the nearest foot: a pair whose feet are all farther from the cutter piece than
+        # a known surface point is from all of it holds no point's nearest foot (a thin
+        # rib's far wall is not the foot of the points beyond it)
+        alive &= near_lo <= pool.nearest[ia]
+        ia, js, delta, ext_a, lat, near_lo = (v[alive] for v in (ia, js, delta, ext_a, lat, near_lo))
         open_ = delta > min(found + resolution, limit)
         if open_.any():  # measure the worst undecided pieces: the witness search
-            order = np.flatnonzero(open_)[np.argsort(-delta[open_])]
+            # the most promising first: a deep bound on a piece that meets the surface
+            # piece's hull (not one whose feet are all some way off)
+            order = np.flatnonzero(open_)[np.argsort(near_lo[open_] - delta[open_])]
             cand, first = np.unique(ia[order[:WITNESS_PIECES]], return_index=True)
             xc, local = _probe_points(pool, cand, dirs[js[order[first]], 0], shape, part_nets)
             world = motion.transform(xc, local)
+            # measured from the nearest grid point and from the worst pair's surface piece
+            # (the foot a narrow feature hides from the grid); the nearer foot decides
+            k = len(cand)
+            sb = surf.box[np.tile(js[order[first]], 2)]
             sd, uv = distance(world)
+            sd2, uv2 = distance(world, uv_seed=np.stack([sb[:, :2].mean(axis=1),
+                                                         sb[:, 2:].mean(axis=1)], axis=1))
+            feet = distance.surface.evaluate(np.concatenate([uv[:, 0], uv2[:, 0]]),
+                                             np.concatenate([uv[:, 1], uv2[:, 1]]))
+            gaps = np.linalg.norm(feet.reshape(2, -1, 3) - world[None], axis=2)
+            second = gaps[1] < gaps[0]
+            sd, uv = np.where(second, sd2, sd), np.where(second[:, None], uv2, uv)
             depth = np.where(np.isfinite(sd), np.maximum(-sd, 0.0), 0.0)
+            # each measured piece is within (centre to a foot) + (its radius) of the
+            # surface: no point of it has a nearest foot farther than that
+            radius = np.linalg.norm(pool.flat_t[cand] - world[:k, :, None], axis=1).max(axis=1)
+            pool.nearest[cand] = np.minimum(pool.nearest[cand],
+                                            gaps[:, :k].min(axis=0) + radius + margin)
             j = int(np.argmax(depth))
             if depth[j] > found:
                 found = float(depth[j])
@@ -622,7 +657,7 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
         ia, js, delta, ext_a, lat = ia[open_], js[open_], delta[open_], ext_a[open_], lat[open_]
         if ia.size == 0:
             break
-        if ia.size > CERT_MAX_PAIRS:
+        if ia.size > CERT_MAX_PAIRS or pairs > max_pairs:
             decided = False
             break
         # split the side of each open pair that is thicker along the pair's axis
@@ -652,7 +687,7 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
 
 def certify_motion(motion: RationalMotion, surface: Surface, cutter: FlatEndCutter, side: float,
                    limit: float, z_split: float | None = None,
-                   resolution: float | None = None,
+                   resolution: float | None = None, max_pairs: int = CERT_MAX_TOTAL_PAIRS,
                    distance: SurfaceDistance | None = None) -> Certificate:
     """Certify a rational motion against a surface (module notes).
 
@@ -671,6 +706,9 @@ def certify_motion(motion: RationalMotion, surface: Surface, cutter: FlatEndCutt
     resolution : float, optional
         Tightness: refinement stops where a bound is within it of the deepest point found;
         default ``CERT_RESOLUTION_FRACTION * limit``.
+    max_pairs : int
+        Pairs of pieces examined per group of parts at most; beyond, undecided (not
+        certified, the bound as far as it got).
     distance : SurfaceDistance, optional
         The exact signed distance for the witness search (built if not given).
 
@@ -691,8 +729,10 @@ def certify_motion(motion: RationalMotion, surface: Surface, cutter: FlatEndCutt
     margin = FP_MARGIN_ULPS * np.finfo(float).eps * scale
     surf = _surface_pool(surface, side)
     bottom, top = cutter_parts(cutter, z_split)
-    g = _bound_parts(motion, hseg, xseg, bottom, surf, distance, limit, resolution, margin)
-    c = _bound_parts(motion, hseg, xseg, top, surf, distance, limit, resolution, margin)
+    g = _bound_parts(motion, hseg, xseg, bottom, surf, distance, limit, resolution, margin,
+                     max_pairs)
+    c = _bound_parts(motion, hseg, xseg, top, surf, distance, limit, resolution, margin,
+                     max_pairs)
     certified = g.bound <= limit and c.bound <= limit
     witness = g.witness or c.witness
     worst = g if g.bound >= c.bound else c

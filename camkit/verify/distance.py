@@ -67,13 +67,15 @@ class SurfaceDistance:
                              np.stack([np.full_like(t, u0), ev], 1), np.stack([np.full_like(t, u1), ev], 1)])
         object.__setattr__(self, "boundary", self.surface.evaluate(uv[:, 0], uv[:, 1]))
 
-    def __call__(self, points):
+    def __call__(self, points, uv_seed=None):
         """Signed distances and foot parameters.
 
         Parameters
         ----------
         points : (n, 3) array_like
             Workpiece coordinates.
+        uv_seed : (n, 2) array_like, optional
+            Where each projection starts (default: the nearest point of the seed grid).
 
         Returns
         -------
@@ -84,8 +86,10 @@ class SurfaceDistance:
             Foot-point parameters.
         """
         p = np.asarray(points, dtype=float).reshape(-1, 3)
-        _, k = self._tree.query(p)  # one thread: an interrupt must not leave scipy worker threads running
-        proj = self.surface.project(p, uv_seed=self._seed_uv[k], normals=True,
+        if uv_seed is None:
+            _, k = self._tree.query(p)  # one thread: an interrupt must not leave scipy worker threads running
+            uv_seed = self._seed_uv[k]
+        proj = self.surface.project(p, uv_seed=np.asarray(uv_seed, dtype=float), normals=True,
                                     converged_step=DISTANCE_CONVERGED_STEP)
         uv = proj.uv
         normal = self.side * proj.normal
