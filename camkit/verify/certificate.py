@@ -86,7 +86,7 @@ CERT_MAX_TOTAL_PAIRS = 4_000_000
 #: Pairs evaluated at once (temporaries of about 1 kB a pair).
 PAIR_BLOCK = 16384
 #: Undecided cutter pieces whose centres are measured per round, the worst first.
-WITNESS_PIECES = 512
+WITNESS_PIECES = 256
 #: Floating-point margin in ulps of the scene's largest coordinate (module notes).
 FP_MARGIN_ULPS = 4096
 #: A Bezier weight counts as positive above this fraction of the segment's largest.
