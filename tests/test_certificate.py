@@ -347,3 +347,25 @@ def test_certify_command_refuses_other_units(paper_run, tmp_path):
     r = _cli("certify", "--surface", str(s), "--motion", str(out / "motion.json"),
              "--radius", str(R), "--length", str(L))
     assert r.returncode == 2 and "units" in r.stderr and "differ" in r.stderr
+
+
+def test_a_point_below_a_concave_crease_is_bounded_by_its_distance_to_the_crease():
+    """Review case: in a V-groove ``z = |x|`` (a C0 crease of one bilinear B-spline) the
+    nearest surface point of a point straight below the crease is the crease itself,
+    with the offset in the fan between the two faces' normals, along neither. The rim's
+    lowest point of a cutter tilted 45 deg runs 0.01 below it: the depth is 0.01 (the
+    one-sided normal distance would say 0.01 / sqrt(2))."""
+    s = camkit.load_surface({"name": "vgroove", "type": "bspline", "degree": [1, 1],
+                             "control_points": [[[x, y, abs(x)] for y in (-1.0, 1.0)]
+                                                for x in (-1.0, 0.0, 1.0)],
+                             "knots_u": [0, 0, 0.5, 1, 1], "knots_v": [0, 0, 1, 1]})
+    a = np.deg2rad(45.0)
+    q = dqm.quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), a)
+    tip = np.array([0.0, 0.0, -0.01]) - R * np.array([np.cos(a), 0.0, -np.sin(a)])
+    ctrl = np.stack([dqm.dq_from_rotation_translation(q, tip + [0.0, y, 0.0])
+                     for y in np.linspace(-0.4, 0.4, 4)])
+    m = RationalMotion(np.array([0.0, 1.0]), ctrl[None])
+    strict = certify_motion(m, s, FlatEndCutter(R, L), 1.0, 0.008)
+    assert not strict.certified and strict.gouge_bound >= 0.01
+    loose = certify_motion(m, s, FlatEndCutter(R, L), 1.0, 0.012, resolution=1e-7)
+    assert loose.certified and 0.01 <= loose.gouge_bound <= 0.01 + 1e-6

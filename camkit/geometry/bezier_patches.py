@@ -22,7 +22,7 @@ import numpy as np
 
 from camkit.geometry.surface import Surface
 
-__all__ = ["BezierPatches", "bezier_patches", "normal_net", "bernstein_product"]
+__all__ = ["BezierPatches", "bezier_patches", "normal_net", "bernstein_product", "creases"]
 
 #: Spans narrower than this fraction of the domain are left out (see :func:`_extract`).
 MIN_SPAN_FRACTION = 1e-12
@@ -150,3 +150,65 @@ def normal_net(nets) -> np.ndarray:
     av = np.stack([bernstein_product(xv[..., c], w) - bernstein_product(x[..., c], wv)
                    for c in range(3)], axis=-1)
     return _cross(au, av)
+
+
+def creases(surface: Surface, patches: BezierPatches, normals: np.ndarray):
+    """The surface's C0 creases as degenerate patches, with the fan of normals there.
+
+    Where an interior knot has multiplicity of at least the degree, the surface may kink:
+    a point in the concave side's material can have its nearest surface point on the
+    crease, with an offset that is along neither face's normal but in the fan between
+    them. Each crease segment (the shared edge of two neighbouring patches) becomes a
+    patch that is the edge itself in every row, whose normal net is the linear blend
+    (exactly, in Bernstein form of the normal nets' degree) from one face's normals
+    along the edge to the other's.
+
+    Parameters
+    ----------
+    surface : Surface
+    patches : BezierPatches
+        :func:`bezier_patches` of ``surface``.
+    normals : (N, a, b, 3) ndarray
+        :func:`normal_net` of the patches.
+
+    Returns
+    -------
+    nets : (k, p + 1, q + 1, 4) ndarray
+    normal_nets : (k, a, b, 3) ndarray
+    boxes : (k, 4) ndarray
+        Zero width across the crease.
+    """
+    p, q = surface.degree
+    nets, nrm, boxes = [], [], []
+    b = patches.boxes
+    for axis, knots, deg in ((0, surface.knots_u, p), (1, surface.knots_v, q)):
+        lo_col, hi_col = (0, 1) if axis == 0 else (2, 3)
+        other = (2, 3) if axis == 0 else (0, 1)
+        inner = knots[(knots > knots[0]) & (knots < knots[-1])]
+        values, counts = np.unique(inner, return_counts=True)
+        for k in values[counts >= deg]:  # per crease: a handful
+            for i in np.flatnonzero(b[:, hi_col] == k):
+                j = np.flatnonzero((b[:, lo_col] == k) & (b[:, other[0]] == b[i, other[0]])
+                                   & (b[:, other[1]] == b[i, other[1]]))
+                if j.size == 0:
+                    continue
+                j = int(j[0])
+                if axis == 0:
+                    edge = patches.nets[i, -1]                                  # (q+1, 4)
+                    net = np.broadcast_to(edge, patches.nets.shape[1:])
+                    na, nb = normals[i, -1], normals[j, 0]                      # (b, 3)
+                    t = np.linspace(0.0, 1.0, normals.shape[1])[:, None, None]
+                    box = (k, k, b[i, 2], b[i, 3])
+                else:
+                    edge = patches.nets[i, :, -1]                               # (p+1, 4)
+                    net = np.broadcast_to(edge[:, None, :], patches.nets.shape[1:])
+                    na, nb = normals[i, :, -1], normals[j, :, 0]                # (a, 3)
+                    t = np.linspace(0.0, 1.0, normals.shape[2])[None, :, None]
+                    na, nb = na[:, None, :], nb[:, None, :]
+                nets.append(np.array(net))
+                nrm.append((1.0 - t) * na + t * nb)
+                boxes.append(box if axis == 0 else (b[i, 0], b[i, 1], k, k))
+    if not nets:
+        shape = patches.nets.shape[1:]
+        return np.zeros((0,) + shape), np.zeros((0,) + normals.shape[1:]), np.zeros((0, 4))
+    return np.stack(nets), np.stack(nrm), np.array(boxes, dtype=float)

@@ -62,7 +62,7 @@ import numpy as np
 
 from camkit.cutter import FlatEndCutter
 from camkit.errors import InfeasibleError, MotionError
-from camkit.geometry.bezier_patches import bezier_patches, normal_net
+from camkit.geometry.bezier_patches import bezier_patches, creases, normal_net
 from camkit.geometry.surface import Surface
 from camkit.motion.bezier import de_casteljau_split
 from camkit.motion.rational_motion import RationalMotion
@@ -106,6 +106,9 @@ MIN_SLAB_COSINE = 0.1
 #: ``POOL_MIN_CAPACITY``, and grow by ``POOL_GROWTH`` when full.
 POOL_GROWTH = 4
 POOL_MIN_CAPACITY = 4096
+#: A surface piece whose normal cone is wider than this (degrees) is halved across the
+#: direction in which its normals turn most (a crease's fan), not by its thickness.
+FAN_SPLIT_DEG = 5.0
 #: A surface piece thinner along its axis than this fraction of its control legs is
 #: halved across its longer side instead.
 FLAT_FRACTION = 1e-6
@@ -332,7 +335,7 @@ def _group_split(nets, axes, n_axes):
 def _thickest(flat_t, axis, shape):
     """Net direction (1: motion, 2: line, 3: arc) along which each cutter piece's control
     points ``(m, 3, K)`` spread most along its ``axis (m, 3)``."""
-    h = np.einsum("mck,mc->mk", flat_t, axis).reshape((-1,) + tuple(shape))
+    h = np.matmul(axis[:, None, :], flat_t)[:, 0].reshape((-1,) + tuple(shape))
     spread = np.stack([(h.max(axis=ax) - h.min(axis=ax)).reshape(len(h), -1).max(axis=1)
                        for ax in (1, 2, 3)], axis=1)
     return np.argmax(spread, axis=1) + 1
@@ -411,6 +414,11 @@ def _surface_arrays(nets, normals, box, side, domain) -> dict:
     legs = [np.linalg.norm(np.diff(cart, axis=ax), axis=-1).max(axis=(1, 2)) for ax in (1, 2)]
     thick = [np.ptp(ha, axis=ax).max(axis=1) for ax in (1, 2)]
     var = np.stack([np.maximum(t, FLAT_FRACTION * g) for t, g in zip(thick, legs, strict=True)], axis=1)
+    # ... but a piece whose normals fan widely (a crease) is halved across the fan
+    unit = normals / np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-300)
+    fan = np.stack([np.linalg.norm(np.diff(unit, axis=ax), axis=-1).max(axis=(1, 2))
+                    for ax in (1, 2)], axis=1)
+    var = np.where((cos < np.cos(np.deg2rad(FAN_SPLIT_DEG)))[:, None], fan, var)
     # a foot on the patch edge is accepted by the sampled checks with a tangential offset
     # up to EDGE_TANGENTIAL_FRACTION of the distance: pieces on the edge allow it
     (u0, u1), (v0, v1) = domain
@@ -426,7 +434,11 @@ def _surface_pool(surface: Surface, side: float) -> _Pool:
     """The surface's Bezier patches, split until every normal cone is narrower than
     ``CONE_MAX_HALF_ANGLE_DEG``; those pieces are the roots of the pool."""
     bp = bezier_patches(surface)
-    pool = _Pool(_surface_arrays(bp.nets, normal_net(bp.nets), bp.boxes, side, surface.domain))
+    normals = normal_net(bp.nets)
+    c_nets, c_normals, c_boxes = creases(surface, bp, normals)
+    pool = _Pool(_surface_arrays(np.concatenate([bp.nets, c_nets]),
+                                 np.concatenate([normals, c_normals]),
+                                 np.concatenate([bp.boxes, c_boxes]), side, surface.domain))
     pool.side, pool.domain = side, surface.domain
     cos_min = np.cos(np.deg2rad(CONE_MAX_HALF_ANGLE_DEG))
     ids = np.arange(pool.n)
@@ -459,10 +471,10 @@ def _slabs(flat_t):
     half-widths ``(m,)``; the hull, and so the piece, lies in ``|n . p - d| <= w``."""
     d = flat_t - flat_t.mean(axis=2, keepdims=True)
     _, vec = np.linalg.eigh(np.matmul(d, d.transpose(0, 2, 1)))
-    n = vec[:, :, 0]
-    h = np.einsum("mck,mc->mk", flat_t, n)
+    normals = vec[:, :, 0]
+    h = np.matmul(normals[:, None, :], flat_t)[:, 0]
     lo, hi = h.min(axis=1), h.max(axis=1)
-    return n, 0.5 * (lo + hi), 0.5 * (hi - lo)
+    return normals, 0.5 * (lo + hi), 0.5 * (hi - lo)
 
 
 def _probe_points(pool, cand, axis, shape, part_nets):
