@@ -36,7 +36,11 @@ from camkit.toolpath.plan import plan_pass  # noqa: E402
 
 def cases(tmp: Path):
     paper = str(ROOT / "data" / "paper_example.json")
-    out = [("paper example", paper, 0.3, {"smooth_postures": False})]
+    out = [("paper example", paper, 0.3, {"smooth_postures": False}),
+           ("paper, tol 0.003 / gouge 0.0003", paper, 0.3,
+            {"tolerance": 0.003, "gouge_tolerance": 0.0003}),
+           ("paper, tol 0.001 / gouge 0.0001", paper, 0.3,
+            {"tolerance": 0.001, "gouge_tolerance": 0.0001, "smooth_postures": False})]
     for name, surf, at in (("saddle", surfaces.saddle(), 0.3),
                            ("concave cylinder", surfaces.concave_cylinder(), 0.5),
                            ("wavy B-spline", surfaces.wavy_bspline(), 0.5)):
