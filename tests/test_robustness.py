@@ -77,8 +77,10 @@ def test_two_runs_are_byte_identical_and_rerun_is_idempotent(tmp_path):
     for name in ("motion.json", "toolpath.apt", "cl.csv"):
         assert (a / name).read_bytes() == (b / name).read_bytes()
     sa, sb = (json.loads((d / "summary.json").read_text()) for d in (a, b))
-    for s in (sa, sb):
+    for s in (sa, sb):  # the wall-clock figures differ, nothing else may
         s.pop("timings_s"), s.pop("created")
+        for p in s["passes"]:
+            p["certificate"].pop("seconds")
     assert sa == sb
     assert sorted(p.name for p in b.iterdir()) == ["cl.csv", "motion.json", "summary.json", "toolpath.apt"]
 
