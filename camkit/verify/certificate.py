@@ -40,11 +40,12 @@ once it is beyond the limit the motion is not certified.
 
 ``gouge_bound`` covers the bottom face and the side up to the sampled checks' lowest
 side circle (``InterferenceChecker.side_z_min``: the region the rim stands for);
-``collision_bound`` the rest of the side and the top face. Both are the depth of the
-cutter's boundary, which bounds the depth of the solid (a column through the solid
-enters and leaves it through its boundary). Not bounded here: the surface's own open
-edge reaching into the cutter where no cutter point is below the surface (the sampled
-edge check, :meth:`InterferenceChecker._edge_intrusion`, covers it).
+``collision_bound`` the rest of the side and the top face. Both are depths of points of
+the cutter's boundary, as the sampled checks measure them. Not bounded here: design
+material inside the cutter solid that no boundary point is deep in, i.e. the surface's
+own open edge reaching into the cutter, or a thin feature the cutter swallows whole
+between open edges (the sampled edge check, :meth:`InterferenceChecker._edge_intrusion`,
+and the FCL scene's surface points inside the cutter cover those).
 
 **Floating point.** Every comparison is widened by ``FP_MARGIN_ULPS`` units in the last
 place of the scene's largest coordinate: de Casteljau steps are convex combinations
