@@ -639,7 +639,9 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
             xc, local = _probe_points(pool, cand, dirs[js[order[first]], 0], shape, part_nets)
             world = motion.transform(xc, local)
             # measured from the nearest grid point and from the worst pair's surface piece
-            # (the foot a narrow feature hides from the grid); the nearer foot decides
+            # (the foot a narrow feature hides from the grid); a point counts as deep only
+            # as far as both say (a local foot on the far side of a thin wall is not the
+            # nearest), and the nearer foot bounds the piece's distance to the surface
             k = len(cand)
             sb = surf.box[np.tile(js[order[first]], 2)]
             sd, uv = distance(world)
@@ -648,9 +650,9 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
             feet = distance.surface.evaluate(np.concatenate([uv[:, 0], uv2[:, 0]]),
                                              np.concatenate([uv[:, 1], uv2[:, 1]]))
             gaps = np.linalg.norm(feet.reshape(2, -1, 3) - world[None], axis=2)
-            second = gaps[1] < gaps[0]
-            sd, uv = np.where(second, sd2, sd), np.where(second[:, None], uv2, uv)
-            depth = np.where(np.isfinite(sd), np.maximum(-sd, 0.0), 0.0)
+            deep = lambda v: np.where(np.isfinite(v), np.maximum(-v, 0.0), 0.0)  # noqa: E731
+            depth = np.minimum(deep(sd), deep(sd2))
+            uv = np.where((gaps[1] < gaps[0])[:, None], uv2, uv)
             # each measured piece is within (centre to a foot) + (its radius) of the
             # surface: no point of it has a nearest foot farther than that
             radius = np.linalg.norm(pool.flat_t[cand] - world[:k, :, None], axis=1).max(axis=1)
