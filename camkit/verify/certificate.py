@@ -90,6 +90,9 @@ PAIR_BLOCK = 16384
 WITNESS_PIECES = 256
 #: Floating-point margin in ulps of the scene's largest coordinate (module notes).
 FP_MARGIN_ULPS = 4096
+#: Once the deepest point found is within the resolution of the limit (so that it no
+#: longer moves the threshold), the witness search runs every this many levels only.
+PROBE_STRIDE = 4
 #: A Bezier weight counts as positive above this fraction of the segment's largest.
 MIN_WEIGHT_FRACTION = 1e-9
 #: Halvings in ``t`` at most while a segment's weights are not all positive.
@@ -302,14 +305,14 @@ def _positive_segments(motion: RationalMotion):
 
 
 def _halving(n):
-    """Matrices ``(L, R)`` of shape ``(n + 1, n + 1)``: the de Casteljau halves at 1/2 of a
-    degree-``n`` Bezier polygon are ``L P`` and ``R P`` (``L_ij = C(i, j) / 2^i``, ``R``
-    its mirror)."""
+    """Matrix of shape ``(2 (n + 1), n + 1)``: the de Casteljau halves at 1/2 of a
+    degree-``n`` Bezier polygon ``P`` are the two halves of ``M P`` (``L_ij = C(i, j) /
+    2^i`` on top, its mirror below)."""
     from math import comb
 
     left = np.array([[comb(i, j) / 2.0 ** i if j <= i else 0.0 for j in range(n + 1)]
                      for i in range(n + 1)])
-    return left, left[::-1, ::-1].copy()
+    return np.concatenate([left, left[::-1, ::-1]])
 
 
 _HALVINGS = {n: _halving(n) for n in range(1, 25)}
@@ -317,10 +320,11 @@ _HALVINGS = {n: _halving(n) for n in range(1, 25)}
 
 def _split(nets, axis):
     """De Casteljau halves of nets along ``axis`` (an axis of each net, counted from 1):
-    one matrix product per half (exact up to rounding, as de Casteljau's steps)."""
-    left_m, right_m = _HALVINGS[nets.shape[axis] - 1]
-    moved = np.moveaxis(nets, axis, -1)
-    return (np.moveaxis(moved @ left_m.T, -1, axis), np.moveaxis(moved @ right_m.T, -1, axis))
+    one matrix product for both (exact up to rounding, as de Casteljau's steps)."""
+    moved = np.moveaxis(nets, axis, 0)
+    both = (_HALVINGS[moved.shape[0] - 1] @ moved.reshape(moved.shape[0], -1))
+    both = both.reshape((2,) + moved.shape)
+    return np.moveaxis(both[0], 0, axis), np.moveaxis(both[1], 0, axis)
 
 
 def _group_split(nets, axes, n_axes):
@@ -466,13 +470,40 @@ def _evaluate_parts(part_nets, part, s, a):
     return h[:, :3] / h[:, 3:]
 
 
+def _least_axes(cov):
+    """Unit eigenvectors ``(m, 3)`` of the least eigenvalues of symmetric ``cov (m, 3, 3)``.
+
+    The eigenvalue in closed form (the trigonometric solution of the characteristic cubic),
+    the vector as the longest cross product of two rows of ``cov - lambda I``; where those
+    all vanish (a repeated least eigenvalue) ``numpy.linalg.eigh`` decides. Any unit
+    vector gives a sound slab (its width is measured on the points); this one is the
+    thinnest, and about three times cheaper than ``eigh`` on many small matrices.
+    """
+    q = np.trace(cov, axis1=1, axis2=2) / 3.0
+    shifted = cov - q[:, None, None] * np.eye(3)
+    p = np.sqrt((shifted ** 2).sum(axis=(1, 2)) / 6.0)
+    scaled = shifted / np.where(p > 0.0, p, 1.0)[:, None, None]
+    phi = np.arccos(np.clip(0.5 * np.linalg.det(scaled), -1.0, 1.0)) / 3.0
+    lam = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    c = cov - lam[:, None, None] * np.eye(3)
+    cross = np.stack([np.cross(c[:, 0], c[:, 1]), np.cross(c[:, 0], c[:, 2]),
+                      np.cross(c[:, 1], c[:, 2])], axis=1)
+    length = np.linalg.norm(cross, axis=2)
+    best = np.argmax(length, axis=1)
+    rows = np.arange(len(cov))
+    out = cross[rows, best] / np.where(length[rows, best] > 0.0, length[rows, best], 1.0)[:, None]
+    weak = length[rows, best] <= 1e-6 * np.maximum(q, 1e-300) ** 2
+    if weak.any():
+        out[weak] = np.linalg.eigh(cov[weak])[1][:, :, 0]
+    return out
+
+
 def _slabs(flat_t):
     """The thinnest-fitting slab of each piece's control points ``(m, 3, K)``: unit
     normals ``(m, 3)`` (the covariance's least direction), mid-plane offsets ``(m,)`` and
     half-widths ``(m,)``; the hull, and so the piece, lies in ``|n . p - d| <= w``."""
     d = flat_t - flat_t.mean(axis=2, keepdims=True)
-    _, vec = np.linalg.eigh(np.matmul(d, d.transpose(0, 2, 1)))
-    normals = vec[:, :, 0]
+    normals = _least_axes(np.matmul(d, d.transpose(0, 2, 1)))
     h = np.matmul(normals[:, None, :], flat_t)[:, 0]
     lo, hi = h.min(axis=1), h.max(axis=1)
     return normals, 0.5 * (lo + hi), 0.5 * (hi - lo)
@@ -561,7 +592,8 @@ def _cutter_arrays(nets, box, part, nearest=None) -> dict:
     n, d, w = _slabs(flat_t)
     return {"nets": nets, "box": box, "part": part, "flat_t": flat_t, "slab_n": n,
             "slab_d": d, "slab_w": w,
-            "nearest": np.full(len(nets), np.inf) if nearest is None else nearest}
+            "nearest": np.full(len(nets), np.inf) if nearest is None else nearest,
+            "probed": np.zeros(len(nets), bool)}
 
 
 def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDistance,
@@ -631,40 +663,50 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
         alive &= near_lo <= pool.nearest[ia]
         ia, js, delta, ext_a, lat, near_lo = (v[alive] for v in (ia, js, delta, ext_a, lat, near_lo))
         open_ = delta > min(found + resolution, limit)
-        if open_.any():  # measure the worst undecided pieces: the witness search
+        # measure the worst undecided pieces not measured before: the witness search
+        fresh = open_ & ~pool.probed[ia]
+        if fresh.any() and _level % (PROBE_STRIDE if found + resolution >= limit else 2) == 0:
             # the most promising first: a deep bound on a piece that meets the surface
             # piece's hull (not one whose feet are all some way off)
-            order = np.flatnonzero(open_)[np.argsort(near_lo[open_] - delta[open_])]
+            order = np.flatnonzero(fresh)[np.argsort(near_lo[fresh] - delta[fresh])]
             cand, first = np.unique(ia[order[:WITNESS_PIECES]], return_index=True)
             xc, local = _probe_points(pool, cand, dirs[js[order[first]], 0], shape, part_nets)
             world = motion.transform(xc, local)
-            # measured from the nearest grid point and from the worst pair's surface piece
-            # (the foot a narrow feature hides from the grid); a point counts as deep only
-            # as far as both say (a local foot on the far side of a thin wall is not the
-            # nearest), and the nearer foot bounds the piece's distance to the surface
+            # measured from the nearest grid point; a point that is deeper than the
+            # witness so far is measured again from the worst pair's surface piece (the
+            # foot a narrow feature hides from the grid) and counts as deep only as far as
+            # both say (a local foot on the far side of a thin wall is not the nearest)
             k = len(cand)
-            sb = surf.box[np.tile(js[order[first]], 2)]
-            sd, uv = distance(world)
-            sd2, uv2 = distance(world, uv_seed=np.stack([sb[:, :2].mean(axis=1),
-                                                         sb[:, 2:].mean(axis=1)], axis=1))
-            feet = distance.surface.evaluate(np.concatenate([uv[:, 0], uv2[:, 0]]),
-                                             np.concatenate([uv[:, 1], uv2[:, 1]]))
-            gaps = np.linalg.norm(feet.reshape(2, -1, 3) - world[None], axis=2)
             deep = lambda v: np.where(np.isfinite(v), np.maximum(-v, 0.0), 0.0)  # noqa: E731
-            depth = np.minimum(deep(sd), deep(sd2))
-            uv = np.where((gaps[1] < gaps[0])[:, None], uv2, uv)
-            # each measured piece is within (centre to a foot) + (its radius) of the
+            sd, uv = distance(world)
+            depth = deep(sd)
+            gap = np.linalg.norm(distance.surface.evaluate(uv[:, 0], uv[:, 1]) - world, axis=1)
+            again = np.flatnonzero(depth > found)
+            if again.size:
+                sb = surf.box[np.tile(js[order[first]], 2)[again]]
+                sd2, uv2 = distance(world[again], uv_seed=np.stack([sb[:, :2].mean(axis=1),
+                                                                    sb[:, 2:].mean(axis=1)], axis=1))
+                gap2 = np.linalg.norm(distance.surface.evaluate(uv2[:, 0], uv2[:, 1]) - world[again],
+                                      axis=1)
+                depth[again] = np.minimum(depth[again], deep(sd2))
+                nearer = gap2 < gap[again]
+                uv[again[nearer]] = uv2[nearer]
+                gap[again] = np.minimum(gap[again], gap2)
+            # each measured piece is within (its centre to a foot) + (its radius) of the
             # surface: no point of it has a nearest foot farther than that
             radius = np.linalg.norm(pool.flat_t[cand] - world[:k, :, None], axis=1).max(axis=1)
             pool.nearest[cand] = np.minimum(pool.nearest[cand],
-                                            gaps[:, :k].min(axis=0) + radius + margin)
+                                            gap[:k] + radius + margin)
+            pool.probed[cand] = True
             j = int(np.argmax(depth))
             if depth[j] > found:
                 found = float(depth[j])
                 witness = Witness(float(xc[j]), tuple(map(float, local[j])),
                                   tuple(map(float, world[j])), found, tuple(map(float, uv[j])))
-            worst_x = float(pool.box[ia[order[0]], :2].mean())
             open_ = delta > min(found + resolution, limit)
+        if open_.any():  # the worst undecided place, as the witness search orders them
+            worst = np.flatnonzero(open_)[np.argmin(near_lo[open_] - delta[open_])]
+            worst_x = float(pool.box[ia[worst], :2].mean())
         if found > limit:
             break
         if (~open_).any():
