@@ -321,10 +321,15 @@ _HALVINGS = {n: _halving(n) for n in range(1, 25)}
 def _split(nets, axis):
     """De Casteljau halves of nets along ``axis`` (an axis of each net, counted from 1):
     one matrix product for both (exact up to rounding, as de Casteljau's steps)."""
-    moved = np.moveaxis(nets, axis, 0)
-    both = (_HALVINGS[moved.shape[0] - 1] @ moved.reshape(moved.shape[0], -1))
-    both = both.reshape((2,) + moved.shape)
-    return np.moveaxis(both[0], 0, axis), np.moveaxis(both[1], 0, axis)
+    shape, n = nets.shape, nets.shape[axis]
+    rows = int(np.prod(shape[:axis]))
+    both = np.matmul(_HALVINGS[n - 1], nets.reshape(rows, n, -1))       # (rows, 2n, rest)
+    both = both.reshape(shape[:axis] + (2 * n,) + shape[axis + 1:])
+    index = [slice(None)] * len(shape)
+    index[axis] = slice(0, n)
+    left = both[tuple(index)]
+    index[axis] = slice(n, 2 * n)
+    return left, both[tuple(index)]
 
 
 def _group_split(nets, axes, n_axes):
@@ -341,8 +346,16 @@ def _thickest(flat_t, axis, shape):
     """Net direction (1: motion, 2: line, 3: arc) along which each cutter piece's control
     points ``(m, 3, K)`` spread most along its ``axis (m, 3)``."""
     h = np.matmul(axis[:, None, :], flat_t)[:, 0].reshape((-1,) + tuple(shape))
-    spread = np.stack([(h.max(axis=ax) - h.min(axis=ax)).reshape(len(h), -1).max(axis=1)
-                       for ax in (1, 2, 3)], axis=1)
+    # the spread along each direction with elementwise maxima over its few rows (much
+    # cheaper than strided reductions)
+    spread = np.empty((len(h), 3))
+    for ax in range(3):
+        rows = np.moveaxis(h, ax + 1, 0)
+        top, bot = rows[0].copy(), rows[0].copy()
+        for r in rows[1:]:
+            np.maximum(top, r, out=top)
+            np.minimum(bot, r, out=bot)
+        spread[:, ax] = (top - bot).reshape(len(h), -1).max(axis=1)
     return np.argmax(spread, axis=1) + 1
 
 
@@ -480,19 +493,30 @@ def _least_axes(cov):
     thinnest, and about three times cheaper than ``eigh`` on many small matrices.
     """
     q = np.trace(cov, axis1=1, axis2=2) / 3.0
-    shifted = cov - q[:, None, None] * np.eye(3)
-    p = np.sqrt((shifted ** 2).sum(axis=(1, 2)) / 6.0)
-    scaled = shifted / np.where(p > 0.0, p, 1.0)[:, None, None]
-    phi = np.arccos(np.clip(0.5 * np.linalg.det(scaled), -1.0, 1.0)) / 3.0
-    lam = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
-    c = cov - lam[:, None, None] * np.eye(3)
-    cross = np.stack([np.cross(c[:, 0], c[:, 1]), np.cross(c[:, 0], c[:, 2]),
-                      np.cross(c[:, 1], c[:, 2])], axis=1)
-    length = np.linalg.norm(cross, axis=2)
+    a = cov - q[:, None, None] * np.eye(3)
+    p = np.sqrt((a ** 2).sum(axis=(1, 2)) / 6.0)
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = (
+        (a[:, i, 0], a[:, i, 1], a[:, i, 2]) for i in range(3))
+    det = a00 * (a11 * a22 - a12 * a21) - a01 * (a10 * a22 - a12 * a20) + a02 * (a10 * a21 - a11 * a20)
+    ps = np.where(p > 0.0, p, 1.0)
+    phi = np.arccos(np.clip(0.5 * det / ps ** 3, -1.0, 1.0)) / 3.0
+    mu = 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)          # least eigenvalue of cov, less q
+    r0, r1, r2 = a[:, 0].copy(), a[:, 1].copy(), a[:, 2].copy()
+    r0[:, 0] -= mu
+    r1[:, 1] -= mu
+    r2[:, 2] -= mu
+
+    def cross(x, y):
+        return np.stack([x[:, 1] * y[:, 2] - x[:, 2] * y[:, 1], x[:, 2] * y[:, 0] - x[:, 0] * y[:, 2],
+                         x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0]], axis=1)
+
+    cands = np.stack([cross(r0, r1), cross(r0, r2), cross(r1, r2)], axis=1)  # (m, 3, 3)
+    length = np.sqrt((cands ** 2).sum(axis=2))
     best = np.argmax(length, axis=1)
     rows = np.arange(len(cov))
-    out = cross[rows, best] / np.where(length[rows, best] > 0.0, length[rows, best], 1.0)[:, None]
-    weak = length[rows, best] <= 1e-6 * np.maximum(q, 1e-300) ** 2
+    top = length[rows, best]
+    out = cands[rows, best] / np.where(top > 0.0, top, 1.0)[:, None]
+    weak = top <= 1e-6 * np.maximum(q, 1e-300) ** 2
     if weak.any():
         out[weak] = np.linalg.eigh(cov[weak])[1][:, :, 0]
     return out
@@ -596,12 +620,18 @@ def _cutter_arrays(nets, box, part, nearest=None) -> dict:
             "probed": np.zeros(len(nets), bool)}
 
 
-def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDistance,
-                 limit, resolution, margin, max_pairs) -> Bound:
-    """The refinement of the module notes for one group of cutter parts.
+def _bound_parts(motion, hseg, xseg, groups, surf: _Pool, distance: SurfaceDistance,
+                 limit, resolution, margin, max_pairs) -> list[Bound]:
+    """The refinement of the module notes for groups of cutter parts, one bound each.
 
-    ``surf`` is the pool of surface pieces (:func:`_surface_pool`), shared by the groups.
+    ``groups`` is a sequence of ``(k_g, 2, 3, 4)`` part nets (:func:`cutter_parts`); the
+    groups are refined together (one pass over the levels, shared pools) but decided
+    apart: each has its own deepest point, threshold, pair budget and bound. ``surf`` is
+    the pool of surface pieces (:func:`_surface_pool`).
     """
+    part_nets = np.concatenate(groups)
+    n_g = len(groups)
+    part_group = np.repeat(np.arange(n_g), [len(g) for g in groups])
     m, k = len(hseg), len(part_nets)
     nets = np.einsum("skij,pabj->spkabi", hseg, part_nets).reshape(m * k, hseg.shape[1], 2, 3, 4)
     box = np.zeros((m * k, 6))
@@ -613,11 +643,12 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
     roots = np.flatnonzero(surf.root)
     ia = np.repeat(np.arange(pool.n), roots.size)
     js = np.tile(roots, pool.n)
-    found, witness, settled, pairs = 0.0, None, 0.0, 0
-    worst_x, decided = None, True
-    delta = np.zeros(0)
+    found, settled, last = np.zeros(n_g), np.zeros(n_g), np.zeros(n_g)
+    pairs = np.zeros(n_g, int)
+    witness, worst_x = [None] * n_g, [None] * n_g
+    decided, active = np.ones(n_g, bool), np.ones(n_g, bool)
     for _level in range(CERT_MAX_LEVELS):
-        pairs += ia.size
+        pairs += np.bincount(part_group[pool.part[ia]], minlength=n_g)
         flat_t, dirs, s_lo, s_hi = pool.flat_t, surf.dirs, surf.lo, surf.hi
         slab_n, slab_d, slab_w = pool.slab_n, pool.slab_d, pool.slab_w
         lat = np.empty(ia.size)
@@ -662,10 +693,12 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
         # rib's far wall is not the foot of the points beyond it)
         alive &= near_lo <= pool.nearest[ia]
         ia, js, delta, ext_a, lat, near_lo = (v[alive] for v in (ia, js, delta, ext_a, lat, near_lo))
-        open_ = delta > min(found + resolution, limit)
+        grp = part_group[pool.part[ia]]
+        open_ = delta > np.minimum(found + resolution, limit)[grp]
         # measure the worst undecided pieces not measured before: the witness search
-        fresh = open_ & ~pool.probed[ia]
-        if fresh.any() and _level % (PROBE_STRIDE if found + resolution >= limit else 2) == 0:
+        stride = np.where(found + resolution >= limit, PROBE_STRIDE, 2)
+        fresh = open_ & ~pool.probed[ia] & (_level % stride == 0)[grp]
+        if fresh.any():
             # the most promising first: a deep bound on a piece that meets the surface
             # piece's hull (not one whose feet are all some way off)
             order = np.flatnonzero(fresh)[np.argsort(near_lo[fresh] - delta[fresh])]
@@ -681,7 +714,8 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
             sd, uv = distance(world)
             depth = deep(sd)
             gap = np.linalg.norm(distance.surface.evaluate(uv[:, 0], uv[:, 1]) - world, axis=1)
-            again = np.flatnonzero(depth > found)
+            probe_group = np.tile(part_group[pool.part[cand]], 2)
+            again = np.flatnonzero(depth > found[probe_group])
             if again.size:
                 sb = surf.box[np.tile(js[order[first]], 2)[again]]
                 sd2, uv2 = distance(world[again], uv_seed=np.stack([sb[:, :2].mean(axis=1),
@@ -698,24 +732,33 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
             pool.nearest[cand] = np.minimum(pool.nearest[cand],
                                             gap[:k] + radius + margin)
             pool.probed[cand] = True
-            j = int(np.argmax(depth))
-            if depth[j] > found:
-                found = float(depth[j])
-                witness = Witness(float(xc[j]), tuple(map(float, local[j])),
-                                  tuple(map(float, world[j])), found, tuple(map(float, uv[j])))
-            open_ = delta > min(found + resolution, limit)
-        if open_.any():  # the worst undecided place, as the witness search orders them
-            worst = np.flatnonzero(open_)[np.argmin(near_lo[open_] - delta[open_])]
-            worst_x = float(pool.box[ia[worst], :2].mean())
-        if found > limit:
-            break
-        if (~open_).any():
-            settled = max(settled, float(delta[~open_].max()))
-        ia, js, delta, ext_a, lat = ia[open_], js[open_], delta[open_], ext_a[open_], lat[open_]
+            for g in range(n_g):
+                in_g = np.flatnonzero(probe_group == g)
+                if in_g.size and depth[in_g].max() > found[g]:
+                    j = in_g[np.argmax(depth[in_g])]
+                    found[g] = float(depth[j])
+                    witness[g] = Witness(float(xc[j]), tuple(map(float, local[j])),
+                                         tuple(map(float, world[j])), found[g],
+                                         tuple(map(float, uv[j])))
+            open_ = delta > np.minimum(found + resolution, limit)[grp]
+        for g in range(n_g):  # the worst undecided place, as the witness search orders them
+            og = np.flatnonzero(open_ & (grp == g))
+            if og.size:
+                worst_x[g] = float(pool.box[ia[og[np.argmin(near_lo[og] - delta[og])]], :2].mean())
+        # a group stops when a point beyond the limit is found (then every pair of it
+        # still alive counts, as in the bound below) or when its pairs run out
+        np.maximum.at(settled, grp[~open_], delta[~open_])
+        open_count = np.bincount(grp[open_], minlength=n_g)
+        beyond = active & (found > limit)
+        over = active & ~beyond & ((open_count > CERT_MAX_PAIRS) | (pairs > max_pairs))
+        decided[over] = False
+        stop = beyond | over
+        if stop.any():
+            np.maximum.at(last, grp[open_ & stop[grp]], delta[open_ & stop[grp]])
+            active &= ~stop
+        keep = open_ & active[grp]
+        ia, js, delta, ext_a, lat = ia[keep], js[keep], delta[keep], ext_a[keep], lat[keep]
         if ia.size == 0:
-            break
-        if ia.size > CERT_MAX_PAIRS or pairs > max_pairs:
-            decided = False
             break
         # split the side of each open pair that is thicker along the pair's axis
         split_a = ext_a >= (s_hi[js, 0] - s_lo[js, 0]) + delta * (1.0 - c_eff[js])
@@ -735,11 +778,17 @@ def _bound_parts(motion, hseg, xseg, part_nets, surf: _Pool, distance: SurfaceDi
         ia = np.concatenate([la, ra, ia[gs], ia[gs]])
         js = np.concatenate([js[ga], js[ga], ls, rs])
     else:
-        decided = False
-    bound = max(settled, float(delta.max()) if delta.size else 0.0, found)
-    beyond = found > limit
-    return Bound(bound, found, witness if beyond else None,
-                 witness.x if beyond else worst_x, pairs, decided or beyond)
+        grp = part_group[pool.part[ia]]
+        decided[active] = False
+        np.maximum.at(last, grp, delta)
+    bounds = []
+    for g in range(n_g):
+        beyond = found[g] > limit
+        bounds.append(Bound(float(max(settled[g], last[g], found[g])), float(found[g]),
+                            witness[g] if beyond else None,
+                            witness[g].x if beyond else worst_x[g], int(pairs[g]),
+                            bool(decided[g] or beyond)))
+    return bounds
 
 
 def certify_motion(motion: RationalMotion, surface: Surface, cutter: FlatEndCutter, side: float,
@@ -786,10 +835,8 @@ def certify_motion(motion: RationalMotion, surface: Surface, cutter: FlatEndCutt
     margin = FP_MARGIN_ULPS * np.finfo(float).eps * scale
     surf = _surface_pool(surface, side)
     bottom, top = cutter_parts(cutter, z_split)
-    g = _bound_parts(motion, hseg, xseg, bottom, surf, distance, limit, resolution, margin,
-                     max_pairs)
-    c = _bound_parts(motion, hseg, xseg, top, surf, distance, limit, resolution, margin,
-                     max_pairs)
+    g, c = _bound_parts(motion, hseg, xseg, (bottom, top), surf, distance, limit, resolution,
+                        margin, max_pairs)
     certified = g.bound <= limit and c.bound <= limit
     witness = g.witness or c.witness
     worst = g if g.bound >= c.bound else c
