@@ -33,13 +33,14 @@ from camkit.io.pipeline_config import PipelineConfig, load_pipeline, pipeline_fr
 from camkit.io.surface_file import load_surface
 from camkit.machine.post import check_rapids, machine_summary, program_passes
 from camkit.machine.program import MODELS, MachinePass, machine_pass
-from camkit.motion.linear import interpolate_tip_axis, machine_samples, pose_matrices
+from camkit.motion.linear import machine_samples
 from camkit.post.apt import write_apt
 from camkit.post.gcode import write_gcode
 from camkit.report.verify_apt import report_run
 from camkit.toolpath.finish import initial_passes, strip_scallop
 from camkit.toolpath.frames import PassCurve
 from camkit.toolpath.interpolation import RationalInterpolation
+from camkit.toolpath.links import plan_links
 from camkit.toolpath.orientation import OrientationRules
 from camkit.toolpath.plan import CL_GOUGE_FRACTION, PassResult, PassSettings, plan_pass
 from camkit.verify.motion_check import Limits, MotionCheck
@@ -58,8 +59,6 @@ MAX_FINISH_ROUNDS = 8
 MIN_PASS_GAP = 1e-6
 #: A strip over its scallop is split into at most this many (an unreached strip too).
 MAX_SPLIT = 4
-#: Sample spacing of the non-cutting moves (approach, retract, links), in cutter radii.
-LINK_SPACING = 0.25
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,6 +108,9 @@ class RunResult:
         Where the outputs were written (None with ``write=False``).
     program : tuple of GcodePass
         The passes of ``toolpath.ngc`` (``output.gcode``; empty without).
+    routes : tuple of PassLinks
+        The checked approach, retract and link of every pass
+        (:mod:`camkit.toolpath.links`).
     """
 
     config: PipelineConfig
@@ -118,6 +120,7 @@ class RunResult:
     summary: dict
     out_dir: Path | None
     program: tuple = ()
+    routes: tuple = ()
 
     @property
     def motions(self):
@@ -306,7 +309,7 @@ class Plan:
     stages : _Stages
         Wall-clock time per stage.
     links : dict
-        The checks of the non-cutting moves (see :func:`_check_links`).
+        The checks of the non-cutting moves (:func:`camkit.toolpath.links.plan_links`).
     program : tuple of GcodePass
         The machine program's passes (``output.gcode``; empty without).
     machine : dict or None
@@ -323,6 +326,8 @@ class Plan:
     program: tuple = ()
     machine: dict | None = None
     finish: dict | None = None
+    #: The chosen non-cutting routes, one :class:`~camkit.toolpath.links.PassLinks` a pass.
+    routes: tuple = ()
 
 
 def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
@@ -441,65 +446,30 @@ def _plan_with(ctx: RunContext, executor, progress, stages: _Stages) -> Plan:
     if outcomes:
         t = time.perf_counter()
         limits = Limits(deviation=op.tolerance, gouge=op.gouge_tolerance)
-        links = _check_links(outcomes, ctx.verifier, config.output.rapid_clearance, limits)
+        routes, links = _links(ctx, outcomes, limits)
         program, machine = (), None
         if config.output.gcode is not None:
             m, dialect = config.machine, config.output.gcode
-            program = tuple(program_passes(outcomes, m, config.output.rapid_clearance))
+            program = tuple(program_passes(outcomes, m, routes))
             rapids = check_rapids(program, m, MODELS[dialect], ctx.verifier, limits,
                                   PASS_REACH * ctx.verifier.cutter.radius)
             machine = machine_summary(program, outcomes, m, dialect, config.output.feedrate, rapids)
         stages.add("post", t)
         return Plan(ctx.surface, tuple(outcomes), tuple(skipped), stages, links, program, machine,
-                    finish)
-    links = {"moves": 0, "samples": 0, "max_intrusion": 0.0}
+                    finish, tuple(routes))
+    links = {"moves": 0, "samples": 0, "max_intrusion": 0.0, "routes": []}
     return Plan(ctx.surface, tuple(outcomes), tuple(skipped), stages, links)
 
 
-def _check_links(outcomes, verifier: Verifier, clearance, limits: Limits):
-    """Check the non-cutting moves of the APT program: approach, plunge, retract, links.
-
-    Each move is the machine's linear move (tip on the line, axis on the great circle)
-    between the points ``toolpath.apt`` writes; none may put the cutter into the part.
-
-    Raises
-    ------
-    InfeasibleError
-        Naming the first move that does.
-    """
-    moves = []
-    for i, o in enumerate(outcomes):
-        up0, up1 = o.tips[0] + clearance * o.axes[0], o.tips[-1] + clearance * o.axes[-1]
-        moves.append((f"approach of pass {i}", up0, o.axes[0], o.tips[0], o.axes[0]))
-        moves.append((f"retract of pass {i}", o.tips[-1], o.axes[-1], up1, o.axes[-1]))
-        if i + 1 < len(outcomes):
-            n = outcomes[i + 1]
-            moves.append((f"rapid from pass {i} to pass {i + 1}", up1, o.axes[-1],
-                          n.tips[0] + clearance * n.axes[0], n.axes[0]))
-    worst, samples = 0.0, 0
-    r = verifier.cutter.radius
-
-    def count(ta, tb):  # samples of a move: LINK_SPACING radii apart at most
-        return max(2, int(np.ceil(np.linalg.norm(tb - ta) / (LINK_SPACING * r))) + 1)
-
-    for name, ta, aa, tb, ab in moves:
-        s = np.linspace(0.0, 1.0, count(ta, tb))
-
-        def pose_at(si, ta=ta, aa=aa, tb=tb, ab=ab):
-            tt, ax = interpolate_tip_axis(ta, aa, tb, ab, si)
-            return pose_matrices(tt, ax)
-
-        # on the band this move can reach (not the whole surface); the plunge ends on the
-        # CC point and the retract starts there: that contact is the cut, measured with the pass
-        n, depth, at = verifier.move_intrusion(pose_at, s, np.linspace(ta, tb, len(s)),
-                                               PASS_REACH * r, limits)
-        samples += n
-        worst = max(worst, depth)
-        if depth > limits.gouge:
-            raise InfeasibleError(f"the {name} in toolpath.apt would cut into the part by "
-                                  f"{depth:.4g} (at {100 * at:.0f}% of the move); raise "
-                                  f"output.rapid_clearance")
-    return {"moves": len(moves), "samples": samples, "max_intrusion": worst}
+def _links(ctx: RunContext, outcomes, limits: Limits):
+    """The checked non-cutting routes of the program (:func:`camkit.toolpath.links.plan_links`)."""
+    v = ctx.verifier
+    passes = []
+    for o in outcomes:
+        uv = o.result.cls.uv[[0, -1]]
+        passes.append((o.tips, o.axes, v.side * ctx.surface.normal(uv[:, 0], uv[:, 1])))
+    return plan_links(passes, v, ctx.config.output.rapid_clearance, limits,
+                      PASS_REACH * v.cutter.radius)
 
 
 def _pass_summary(o: PassOutcome):
@@ -580,7 +550,7 @@ def _gcode_header(config: PipelineConfig, apt_share: float) -> list[str]:
             "the first rapid starts where the machine stands: start above the part"]
 
 
-def write_outputs(config, outcomes, summary, out_dir, extra=None, program=()):
+def write_outputs(config, outcomes, summary, out_dir, extra=None, program=(), routes=None):
     """Write all outputs of a run atomically into ``out_dir``.
 
     ``extra(tmp_dir)``, if given, writes more files (the report) into the same temporary
@@ -597,7 +567,7 @@ def write_outputs(config, outcomes, summary, out_dir, extra=None, program=()):
         write_motion(tmp / "motion.json", records, config.cutter, config.units, nurbs=True)
         write_apt(tmp / "toolpath.apt", config.name, config.units, config.cutter.diameter,
                   [(o.tips, o.axes) for o in outcomes], config.output.feedrate,
-                  config.output.rapid_clearance)
+                  config.output.rapid_clearance, links=routes)
         (tmp / "cl.csv").write_text(_cl_csv(outcomes))
         if program:
             header = _gcode_header(config, APT_FRACTION * config.operation.gouge_tolerance)
@@ -641,7 +611,7 @@ def run(pipeline, out_dir=None, progress=False, write=True, executor=None):
     summary = summarise(config, outcomes, planned.skipped, planned.stages, planned.links,
                         planned.machine, planned.finish)
     result = RunResult(config, planned.surface, outcomes, planned.skipped, summary,
-                       target if write else None, planned.program)
+                       target if write else None, planned.program, planned.routes)
     if write:
         report = None
         if config.output.report:
@@ -649,5 +619,6 @@ def run(pipeline, out_dir=None, progress=False, write=True, executor=None):
                 _say(progress, "simulating material removal and writing the report")
                 report_run(result, out_dir=tmp, progress=progress)
 
-        write_outputs(config, outcomes, summary, target, extra=report, program=planned.program)
+        write_outputs(config, outcomes, summary, target, extra=report, program=planned.program,
+                      routes=planned.routes)
     return result

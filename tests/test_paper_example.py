@@ -5,6 +5,7 @@ overcut and material left by ray casting against the cutter cylinder; it shares 
 with camkit.verify or camkit.motion.
 """
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -138,13 +139,25 @@ def test_paper_fig8a_fixed_lead_gouges_and_the_correction_removes_it(run, design
 PINNED = ROOT / "tests" / "data" / "pinned" / "paper_example"
 
 
+#: Numbers of the pinned outputs may differ by this much between machines: numpy's SIMD
+#: kernels differ by CPU (seen: 4e-15 in cl.csv between two 2-core machines); on one
+#: machine the outputs are byte for byte the same (test_library_api_runs_the_same_job).
+PINNED_ATOL = 1e-10
+_NUMBER = re.compile(r"-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?")
+
+
 def test_outputs_are_the_pinned_ones(run):
-    """motion.json, toolpath.apt and cl.csv byte for byte as pinned: a refactor changes
-    no result. A change that moves a figure on purpose updates the pinned copies (with
-    ``camkit run pipelines/paper_example.yaml --out tests/data/pinned/paper_example``,
-    then deleting summary.json there) and says why in its commit."""
+    """motion.json, toolpath.apt and cl.csv as pinned: the same text, every number within
+    PINNED_ATOL: a refactor changes no result. A change that moves a figure on purpose
+    updates the pinned copies (with ``camkit run pipelines/paper_example.yaml --out
+    tests/data/pinned/paper_example``, then deleting summary.json there) and says why in
+    its commit."""
     for name in ("motion.json", "toolpath.apt", "cl.csv"):
-        assert (run[0] / name).read_bytes() == (PINNED / name).read_bytes(), name
+        got, want = (run[0] / name).read_text(), (PINNED / name).read_text()
+        assert _NUMBER.sub("#", got) == _NUMBER.sub("#", want), name
+        a = np.array([float(x) for x in _NUMBER.findall(got)])
+        b = np.array([float(x) for x in _NUMBER.findall(want)])
+        np.testing.assert_allclose(a, b, rtol=0, atol=PINNED_ATOL, err_msg=name)
 
 
 @pytest.mark.slow

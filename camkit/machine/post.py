@@ -28,38 +28,57 @@ def _within(values, lim):
     return lim is None or bool(np.all((values >= lim[0] - LIMIT_SLACK) & (values <= lim[1] + LIMIT_SLACK)))
 
 
-def program_passes(outcomes, machine: Machine, clearance: float) -> list[GcodePass]:
+def program_passes(outcomes, machine: Machine, routes) -> list[GcodePass]:
     """The passes of the program with C continued: each pass's C turned by whole turns
     to start next to where the previous one ended (when the C limits allow it), and the
-    approach / retract points ``clearance`` up the first / last tool axis.
+    waypoints of its checked approach, retract and link (``routes``, one
+    :class:`~camkit.toolpath.links.PassLinks` a pass) at the rotary angles of the pass
+    end they belong to (the link's approach side at the next pass's).
 
     Raises
     ------
     InfeasibleError
-        An approach or retract point outside the linear limits.
+        A waypoint outside the linear limits.
     """
     out, prev_c = [], None
-    for i, o in enumerate(outcomes):
-        mp = o.machine
-        j = mp.joints.copy()
+    joints = []
+    for o in outcomes:
+        j = o.machine.joints.copy()
         if prev_c is not None:
             shift = 360.0 * np.round((prev_c - j[0, 4]) / 360.0)
             if _within(j[:, 4] + shift, machine.limits.get("c")):
                 j[:, 4] += shift
-        ends = []
-        for name, tip, axis, rot in (("approach", mp.tips[0], mp.axes[0], j[0, 3:]),
-                                     ("retract", mp.tips[-1], mp.axes[-1], j[-1, 3:])):
-            q = inverse(machine, (tip + clearance * axis)[None], rot[None])[0]
-            for k, a in enumerate(machine.axes[:3]):
-                if not _within(q[k], machine.limits.get(a)):
-                    lo, hi = machine.limits[a]
-                    raise InfeasibleError(
-                        f"machine.limits.{a}: the {name} point of pass {i} needs {a} = {q[k]:.6g}, "
-                        f"outside [{lo:g}, {hi:g}]; change output.rapid_clearance")
-            ends.append(q)
-        r = o.result
-        out.append(GcodePass(f"{i}: {r.direction}={r.at:g}", ends[0], j, ends[1]))
+        joints.append(j)
         prev_c = j[-1, 4]
+
+    def at(name, i, tips, rot):
+        q = inverse(machine, np.asarray(tips, float).reshape(-1, 3),
+                    np.tile(rot, (len(tips), 1)))
+        for k, a in enumerate(machine.axes[:3]):
+            if len(q) and not _within(q[:, k], machine.limits.get(a)):
+                lo, hi = machine.limits[a]
+                bad = q[np.argmax((q[:, k] < lo) | (q[:, k] > hi)), k]
+                raise InfeasibleError(
+                    f"machine.limits.{a}: the {name} of pass {i} needs {a} = {bad:.6g}, "
+                    f"outside [{lo:g}, {hi:g}]; change output.rapid_clearance")
+        return q
+
+    for i, (o, j, link) in enumerate(zip(outcomes, joints, routes, strict=True)):
+        first, last = j[0, 3:], j[-1, 3:]
+        approach = at("approach", i, link.approach.tips, first)
+        retract = at("retract", i, link.retract.tips, last)
+        before = approach[:-1]
+        if i > 0 and routes[i - 1].to_next is not None:
+            prev = routes[i - 1].to_next
+            # each waypoint of the link at the rotary angles of the pass end whose axis
+            # it keeps (the 'safe' route rises at the previous pass's, falls at this one's)
+            end_axis, start_axis = routes[i - 1].retract.axes[-1], link.approach.axes[0]
+            rows = [at("link", i - 1, t[None], joints[i - 1][-1, 3:] if a @ end_axis >= a @ start_axis
+                       else first) for t, a in zip(prev.tips, prev.axes, strict=True)]
+            before = np.vstack(rows + [before])
+        r = o.result
+        out.append(GcodePass(f"{i}: {r.direction}={r.at:g}", approach[-1], j, retract[0],
+                             before=before.reshape(-1, 5), after=retract[1:].reshape(-1, 5)))
     return out
 
 
@@ -76,35 +95,39 @@ def _rapid_samples(machine, model, ja, jb, radius):
 
 def check_rapids(passes, machine: Machine, model: str, verifier, limits: Limits,
                  reach: float) -> dict:
-    """Check the rapids between passes as the machine moves them (the approach and
-    retract, along the tool axis at fixed rotary angles, are straight in both models and
-    checked with the APT path's links).
+    """Check the rapids between passes as the machine moves them: from each retract point
+    through its waypoints and the link to the next approach point, each move interpolated
+    in the machine's model (the first approach and the last retract, at fixed rotary
+    angles, are straight in both models and checked with the APT path's links).
 
     Raises
     ------
     InfeasibleError
         Naming the rapid that would cut into the part.
     """
-    worst, samples = 0.0, 0
+    worst, samples, moves = 0.0, 0, 0
     r = verifier.cutter.radius
     for i in range(len(passes) - 1):
-        ja, jb = passes[i].retract, passes[i + 1].approach
-        s = _rapid_samples(machine, model, ja, jb, r)
-        tips, _ = interpolate(machine, model, np.stack([ja, jb]), s)
+        chain = np.vstack([passes[i].retract[None], passes[i].after, passes[i + 1].before,
+                           passes[i + 1].approach[None]])
+        for ja, jb in zip(chain[:-1], chain[1:], strict=True):
+            moves += 1
+            s = _rapid_samples(machine, model, ja, jb, r)
+            tips, _ = interpolate(machine, model, np.stack([ja, jb]), s)
 
-        def pose_at(si, ja=ja, jb=jb):
-            t, a = interpolate(machine, model, np.stack([ja, jb]), si)
-            return pose_matrices(t, a)
+            def pose_at(si, ja=ja, jb=jb):
+                t, a = interpolate(machine, model, np.stack([ja, jb]), si)
+                return pose_matrices(t, a)
 
-        n, depth, at = verifier.move_intrusion(pose_at, s, tips, reach, limits)
-        samples += n
-        worst = max(worst, depth)
-        if depth > limits.gouge:
-            raise InfeasibleError(
-                f"the rapid from pass {i} to pass {i + 1} in toolpath.ngc, as the machine "
-                f"moves it ({model} interpolation), would cut into the part by {depth:.4g} "
-                f"(at {100 * at:.0f}% of the move); raise output.rapid_clearance")
-    return {"moves": max(0, len(passes) - 1), "samples": samples, "max_intrusion": worst}
+            n, depth, at = verifier.move_intrusion(pose_at, s, tips, reach, limits)
+            samples += n
+            worst = max(worst, depth)
+            if depth > limits.gouge:
+                raise InfeasibleError(
+                    f"the rapid from pass {i} to pass {i + 1} in toolpath.ngc, as the machine "
+                    f"moves it ({model} interpolation), would cut into the part by {depth:.4g} "
+                    f"(at {100 * at:.0f}% of the move); raise output.rapid_clearance")
+    return {"moves": moves, "samples": samples, "max_intrusion": worst}
 
 
 def machine_summary(passes, outcomes, machine: Machine, dialect: str, feedrate: float,
@@ -123,8 +146,8 @@ def machine_summary(passes, outcomes, machine: Machine, dialect: str, feedrate: 
         t_total += float(t.sum())
         limited += int(np.count_nonzero(lim))
         demanded = max(demanded, float(dem.max(initial=0.0)))
-        n_blocks += len(p.blocks) + 2
-        seq += [p.approach[None], p.blocks, p.retract[None]]
+        n_blocks += len(p.blocks) + 2 + len(p.before) + len(p.after)
+        seq += [p.before, p.approach[None], p.blocks, p.retract[None], p.after]
     j = np.vstack(seq)
     travel = np.abs(np.diff(j[:, 3:], axis=0)).sum(axis=0)
     tilt, c = machine.axes[3], machine.axes[4]

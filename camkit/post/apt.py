@@ -8,12 +8,20 @@ Written layout::
     CUTTER/<diameter>
     per pass:
       RAPID
-      GOTO/<approach>       first tip + rapid_clearance * first axis (rapid)
+      GOTO/<approach>       each waypoint of the approach (rapid; by default one,
+                            first tip + rapid_clearance * first axis)
       FEDRAT/<feedrate>
       GOTO/<tip_0> ... GOTO/<tip_m-1>   at feed (the first one is the plunge)
       RAPID
-      GOTO/<retract>        last tip + rapid_clearance * last axis (rapid)
+      GOTO/<retract>        each waypoint of the retract (rapid; by default one,
+                            last tip + rapid_clearance * last axis)
+      RAPID
+      GOTO/<link>           each waypoint of the link to the next pass (rapid; by
+                            default none)
     FINI
+
+The routes are :class:`camkit.toolpath.links.PassLinks` (``links``), as the planner
+chose and checked them; without, the default axial ones above.
 
 ``GOTO/x,y,z,i,j,k`` holds the CL point with :data:`COORD_DECIMALS` (6) decimals and
 the renormalised unit tool axis with :data:`AXIS_DECIMALS` (9) decimals: rounding
@@ -38,6 +46,7 @@ import numpy as np
 from camkit.errors import InputError
 from camkit.io.atomic import atomic_write_text
 from camkit.io.files import read_user_text
+from camkit.toolpath.links import axial_links
 
 __all__ = ["write_apt", "read_apt", "format_goto", "AptMove", "AptProgram",
            "COORD_DECIMALS", "AXIS_DECIMALS", "APT_UNITS"]
@@ -107,7 +116,7 @@ def _partno(name: str) -> str:
 
 
 def write_apt(path, name: str, units: str, cutter_diameter: float, passes,
-              feedrate: float, rapid_clearance: float) -> Path:
+              feedrate: float, rapid_clearance: float, links=None) -> Path:
     """Write an APT CLDATA program atomically.
 
     Parameters
@@ -125,7 +134,11 @@ def write_apt(path, name: str, units: str, cutter_diameter: float, passes,
         Cutting feed (> 0), written once per pass after the approach.
     rapid_clearance : float
         Distance (>= 0, model units) of the approach/retract point from the first/last
-        CL point along the tool axis.
+        CL point along the tool axis (without ``links``).
+    links : sequence of PassLinks, optional
+        One per pass: its approach, retract and link waypoints
+        (:func:`camkit.toolpath.links.plan_links`); default
+        :func:`~camkit.toolpath.links.axial_links` of ``rapid_clearance``.
 
     Returns
     -------
@@ -142,12 +155,24 @@ def write_apt(path, name: str, units: str, cutter_diameter: float, passes,
                              f"rapid_clearance), got {v!r}")
     lines = [f"PARTNO/{_partno(name)}", f"UNITS/{APT_UNITS[units]}", "MULTAX/ON",
              f"CUTTER/{_short(float(cutter_diameter))}"]
+    passes = [_check_pass(i, tips, axes) for i, (tips, axes) in enumerate(passes)]
+    links = axial_links(passes, float(rapid_clearance)) if links is None else list(links)
+    if len(links) != len(passes):
+        raise ValueError(f"links: {len(links)} given for {len(passes)} passes")
     feed = f"FEDRAT/{_short(float(feedrate))}"
-    for i, (tips, axes) in enumerate(passes):
-        tips, axes = _check_pass(i, tips, axes)
-        lines += ["RAPID", format_goto(tips[0] + rapid_clearance * axes[0], axes[0]), feed]
+
+    def rapids(route):
+        out = []
+        for t, a in zip(route.tips, route.axes, strict=True):
+            out += ["RAPID", format_goto(t, a)]
+        return out
+
+    for (tips, axes), link in zip(passes, links, strict=True):
+        lines += rapids(link.approach) + [feed]
         lines += [format_goto(t, a) for t, a in zip(tips, axes, strict=True)]
-        lines += ["RAPID", format_goto(tips[-1] + rapid_clearance * axes[-1], axes[-1])]
+        lines += rapids(link.retract)
+        if link.to_next is not None:
+            lines += rapids(link.to_next)
     lines.append("FINI")
     return atomic_write_text(path, "\n".join(lines) + "\n")
 

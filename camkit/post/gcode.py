@@ -24,7 +24,7 @@ degrees, :data:`FEED_DECIMALS` for F.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -47,22 +47,29 @@ _UNITS_CODE = {"mm": "G21", "inch": "G20"}
 
 @dataclass(frozen=True, eq=False)
 class GcodePass:
-    """One pass of a program: rapid approach, plunge and cutting blocks, rapid retract.
+    """One pass of a program: rapids to its approach point, plunge and cutting blocks,
+    rapids from its retract point.
 
     Attributes
     ----------
     label : str
         Shown in a comment (``"v=0.3"``).
     approach, retract : (5,) ndarray
-        Joints of the approach and retract points.
+        Joints of the approach point (where the plunge starts) and the retract point
+        (the first after the last cutting block).
     blocks : (m, 5) ndarray
         Joints of the cutting blocks (the first ends the plunge).
+    before, after : (k, 5) ndarray
+        Joints of the rapid waypoints before the approach point (the link from the
+        previous pass and the rest of the approach route) and after the retract point.
     """
 
     label: str
     approach: np.ndarray
     blocks: np.ndarray
     retract: np.ndarray
+    before: np.ndarray = field(default_factory=lambda: np.zeros((0, 5)))
+    after: np.ndarray = field(default_factory=lambda: np.zeros((0, 5)))
 
 
 def block_times(machine: Machine, joints, feedrate: float):
@@ -146,6 +153,7 @@ def write_gcode(path, dialect: str, name: str, units: str, machine: Machine, hea
         out.append("M428 " + _comment("TCP kinematics on"))
     for p in passes:
         out.append(_comment(f"pass {p.label}"))
+        out += ["G0 " + w for w in _words(machine, dialect, p.before, units)] if len(p.before) else []
         seq = np.vstack([p.approach[None], p.blocks])
         words = _words(machine, dialect, seq, units)
         t, _, _ = block_times(machine, seq, feedrate)
@@ -154,6 +162,7 @@ def write_gcode(path, dialect: str, name: str, units: str, machine: Machine, hea
         out += [f"G1 {w} F{_fmt(1.0 / tk, FEED_DECIMALS)}" for w, tk in zip(words[1:], t, strict=True)]
         out.append("G94")
         out.append("G0 " + _words(machine, dialect, p.retract, units)[0])
+        out += ["G0 " + w for w in _words(machine, dialect, p.after, units)] if len(p.after) else []
     out.append("M5")
     if dialect == "linuxcnc-tcp":
         out.append("M429 " + _comment("identity kinematics"))

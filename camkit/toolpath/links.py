@@ -1,0 +1,263 @@
+"""Non-cutting moves: how the cutter reaches each pass, leaves it, and goes to the next.
+
+A pass is entered by its *approach* (rapid waypoints, then the plunge to the first CL at
+feed) and left by its *retract* (rapid waypoints from the last CL); consecutive passes
+are joined by a *link* (rapid waypoints from the end of one retract to the start of the
+next approach). Every move is the machine's linear move (tip on the line, axis on the
+great circle) and is checked against the part (:meth:`Verifier.move_intrusion`); of the
+routes below, the first whose moves are all clear is taken, and only when none is does
+the plan fail, naming each route and how deep it would cut.
+
+Approach and retract (``c`` = ``output.rapid_clearance``, ``r`` the cutter radius):
+
+``axial``
+    ``c`` up the tool axis: the shortest, and what most CAM systems do.
+``normal``
+    ``c`` up the surface normal at the CC point.
+``tangent``
+    along the pass: from a point ``LEAD_DISTANCE r`` before the first CL (after the
+    last) on the tangent line, ``LEAD_LIFT r`` up the normal (0: in the tangent plane
+    of the end CC point, the usual tangential lead-in at cutting height), which the
+    cutter reaches and leaves ``c`` up the normal. It enters a pass from beyond the
+    part's boundary, so a cutter under an overhang comes out sideways instead of
+    lifting into it.
+
+Links:
+
+``direct``
+    straight from the retract's last point to the next approach's first.
+``safe``
+    up (world ``+Z``) to the safe plane, across it, down: the plane is ``c + r`` above
+    the surface's highest control point, so above every point of the surface (convex
+    hull property) by more than the cutter's rim can dip.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from camkit.errors import InfeasibleError
+from camkit.motion.linear import interpolate_tip_axis, pose_matrices
+
+__all__ = ["Route", "PassLinks", "plan_links", "axial_links", "LINK_SPACING", "LEAD_DISTANCE",
+           "LEAD_LIFT", "APPROACH_ROUTES", "LINK_ROUTES"]
+
+#: Largest tip travel between the checked samples of a non-cutting move, in cutter radii.
+LINK_SPACING = 0.25
+#: The tangent lead-in / lead-out starts / ends this many cutter radii along the pass
+#: beyond its end CL (the cutter's disc then lies a radius beyond the CC point's edge).
+LEAD_DISTANCE = 2.0
+#: ... and this many cutter radii up the surface normal there (0: on the tangent line; a
+#: lift of 0.1 r already rubbed the shank on the overhang of the floor-and-wall test part).
+LEAD_LIFT = 0.0
+#: Approach and retract routes, in the order they are tried.
+APPROACH_ROUTES = ("axial", "normal", "tangent")
+#: Links between passes, in the order they are tried.
+LINK_ROUTES = ("direct", "safe")
+
+
+@dataclass(frozen=True, eq=False)
+class Route:
+    """Rapid waypoints of one non-cutting route.
+
+    Attributes
+    ----------
+    kind : str
+        One of :data:`APPROACH_ROUTES` or :data:`LINK_ROUTES`.
+    tips, axes : (k, 3) ndarray
+        The waypoints in the order the cutter passes them (``k >= 0`` for links,
+        ``>= 1`` for approaches and retracts); unit axes.
+    """
+
+    kind: str
+    tips: np.ndarray
+    axes: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class PassLinks:
+    """The non-cutting routes of one pass.
+
+    Attributes
+    ----------
+    approach : Route
+        Waypoints down to the start of the plunge (the plunge ends on the first CL).
+    retract : Route
+        Waypoints up from the last CL.
+    to_next : Route or None
+        Waypoints strictly between the retract's last point and the next pass's
+        approach's first (None after the last pass).
+    """
+
+    approach: Route
+    retract: Route
+    to_next: Route | None
+
+
+def _unit(v):
+    return v / np.linalg.norm(v)
+
+
+def _end_frame(tips, normal, at_start: bool):
+    """Tip, unit feed tangent (pointing into the pass at its start, out of it at its end)
+    and the tool-side unit normal at one end of a pass."""
+    if at_start:
+        return tips[0], _unit(tips[1] - tips[0]), normal
+    return tips[-1], _unit(tips[-1] - tips[-2]), normal
+
+
+def _approach_candidates(tip, axis, tangent, normal, clearance, radius, at_start):
+    """``{kind: (tips (k, 3), axes (k, 3))}`` of the routes above, as the approach's
+    waypoints (top first) or, mirrored, the retract's (first after the CL first)."""
+    step = -tangent if at_start else tangent   # away from the pass along its tangent
+    lead = tip + LEAD_DISTANCE * radius * step + LEAD_LIFT * radius * normal
+    routes = {"axial": [tip + clearance * axis],
+              "normal": [tip + clearance * normal],
+              "tangent": [lead + clearance * normal, lead]}
+    out = {}
+    for kind, pts in routes.items():
+        pts = np.array(pts)
+        if not at_start:
+            pts = pts[::-1]
+        out[kind] = (pts, np.tile(axis, (len(pts), 1)))
+    return out
+
+
+def _safe_route(ta, aa, tb, ab, z_safe):
+    """Waypoints of the ``safe`` link from ``(ta, aa)`` to ``(tb, ab)``."""
+    pts, axes = [], []
+    if ta[2] < z_safe:
+        pts.append([ta[0], ta[1], z_safe])
+        axes.append(aa)
+    if tb[2] < z_safe:
+        pts.append([tb[0], tb[1], z_safe])
+        axes.append(ab)
+    return np.array(pts, float).reshape(-1, 3), np.array(axes, float).reshape(-1, 3)
+
+
+class _MoveChecker:
+    """Checks chains of linear moves against the part and remembers the worst."""
+
+    def __init__(self, verifier, reach, limits):
+        self.verifier, self.reach, self.limits = verifier, reach, limits
+        self.samples, self.worst = 0, 0.0
+        self.radius = verifier.cutter.radius
+
+    def move(self, ta, aa, tb, ab):
+        """``(depth, at)`` of the move from ``(ta, aa)`` to ``(tb, ab)``."""
+        n = max(2, int(np.ceil(np.linalg.norm(tb - ta) / (LINK_SPACING * self.radius))) + 1)
+        s = np.linspace(0.0, 1.0, n)
+
+        def pose_at(si):
+            tt, ax = interpolate_tip_axis(ta, aa, tb, ab, si)
+            return pose_matrices(tt, ax)
+
+        k, depth, at = self.verifier.move_intrusion(pose_at, s, np.linspace(ta, tb, n),
+                                                    self.reach, self.limits)
+        self.samples += k
+        return depth, at
+
+    def chain(self, tips, axes):
+        """``(depth, index of the worst move, at)`` of the moves between consecutive
+        waypoints ``tips, axes (k, 3)``."""
+        worst = (0.0, 0, 0.0)
+        for i in range(len(tips) - 1):
+            depth, at = self.move(tips[i], axes[i], tips[i + 1], axes[i + 1])
+            if depth > worst[0]:
+                worst = (depth, i, at)
+        return worst
+
+
+def _choose(checker, name, candidates, chain_of):
+    """The first candidate whose chain is clear; else an InfeasibleError naming each."""
+    tried = []
+    for kind, (pts, axes) in candidates.items():
+        tips_c, axes_c = chain_of(pts, axes)
+        depth, move, at = checker.chain(tips_c, axes_c)
+        if depth <= checker.limits.gouge:
+            checker.worst = max(checker.worst, depth)
+            return Route(kind, pts, axes)
+        tried.append(f"{kind} cuts in by {depth:.4g} (move {move + 1}, at {100 * at:.0f}%)")
+    raise InfeasibleError(f"the {name} in toolpath.apt: no route is clear of the part ("
+                          + "; ".join(tried) + "); change output.rapid_clearance or the pass")
+
+
+def plan_links(passes, verifier, clearance: float, limits, reach: float):
+    """Choose and check the non-cutting routes of a program (module notes).
+
+    Parameters
+    ----------
+    passes : sequence of (tips (m, 3), axes (m, 3), normals (2, 3))
+        GOTO points of each pass in cutting order, with the tool-side unit surface normal
+        at its first and last CC point.
+    verifier : Verifier
+    clearance : float
+        ``output.rapid_clearance`` (model units, > 0).
+    limits : Limits
+        A move is clear when it cuts no deeper than ``limits.gouge``.
+    reach : float
+        Band radius of the checks (:meth:`Verifier.move_intrusion`).
+
+    Returns
+    -------
+    links : list of PassLinks
+    record : dict
+        ``{moves, samples, max_intrusion, routes}`` for ``summary.json``: ``routes`` per
+        pass ``{approach, retract, to_next}`` kinds.
+
+    Raises
+    ------
+    InfeasibleError
+        A pass end or a link with no clear route.
+    """
+    checker = _MoveChecker(verifier, reach, limits)
+    r = verifier.cutter.radius
+    z_safe = float(verifier.surface.control_points[..., 2].max()) + clearance + r
+    ends = []
+    for i, (tips, axes, normals) in enumerate(passes):
+        tips, axes = np.asarray(tips, float), np.asarray(axes, float)
+        t0, d0, n0 = _end_frame(tips, np.asarray(normals[0], float), True)
+        t1, d1, n1 = _end_frame(tips, np.asarray(normals[1], float), False)
+        approach = _choose(
+            checker, f"approach of pass {i}",
+            _approach_candidates(t0, axes[0], d0, n0, clearance, r, True),
+            lambda p, a, t0=t0, a0=axes[0]: (np.vstack([p, t0]), np.vstack([a, a0])))
+        retract = _choose(
+            checker, f"retract of pass {i}",
+            _approach_candidates(t1, axes[-1], d1, n1, clearance, r, False),
+            lambda p, a, t1=t1, a1=axes[-1]: (np.vstack([t1, p]), np.vstack([a1, a])))
+        ends.append((approach, retract))
+    links, moves = [], 0
+    for i, (approach, retract) in enumerate(ends):
+        moves += len(approach.tips) + len(retract.tips)
+        to_next = None
+        if i + 1 < len(ends):
+            nxt = ends[i + 1][0]
+            ta, aa, tb, ab = retract.tips[-1], retract.axes[-1], nxt.tips[0], nxt.axes[0]
+            cands = {"direct": (np.zeros((0, 3)), np.zeros((0, 3))),
+                     "safe": _safe_route(ta, aa, tb, ab, z_safe)}
+            to_next = _choose(checker, f"link from pass {i} to pass {i + 1}", cands,
+                              lambda p, a, ta=ta, aa=aa, tb=tb, ab=ab: (
+                                  np.vstack([ta, p, tb]), np.vstack([aa, a, ab])))
+            moves += len(to_next.tips) + 1
+        links.append(PassLinks(approach, retract, to_next))
+    record = {"moves": moves, "samples": checker.samples, "max_intrusion": checker.worst,
+              "routes": [{"approach": pl.approach.kind, "retract": pl.retract.kind,
+                          "to_next": None if pl.to_next is None else pl.to_next.kind}
+                         for pl in links]}
+    return links, record
+
+
+def axial_links(passes, clearance: float):
+    """The ``axial`` approach and retract and ``direct`` links of ``passes`` (sequence of
+    ``(tips (m, 3), axes (m, 3))``), unchecked: what :func:`~camkit.post.apt.write_apt`
+    writes when it is given no routes."""
+    out = []
+    empty = np.zeros((0, 3))
+    for i, (tips, axes) in enumerate(passes):
+        tips, axes = np.asarray(tips, float), np.asarray(axes, float)
+        up0, up1 = tips[0] + clearance * axes[0], tips[-1] + clearance * axes[-1]
+        out.append(PassLinks(Route("axial", up0[None], axes[:1]), Route("axial", up1[None], axes[-1:]),
+                             Route("direct", empty, empty) if i + 1 < len(passes) else None))
+    return out
