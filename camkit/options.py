@@ -37,6 +37,8 @@ END_CONDITIONS = ("bessel", "natural")
 #: What decides the verify-and-modify loop: the sampled checks, or the certificate
 #: (a bound over the whole continuous motion, camkit.verify.certificate).
 VERIFICATIONS = ("sampled", "certified")
+#: ``operation.order``: every pass in the same direction, or every second one reversed.
+ORDERS = ("oneway", "zigzag")
 SURFACE_TYPES = ("bezier", "bspline", "nurbs")
 #: Machine geometries, with LinuxCNC's kinematics names (:mod:`camkit.machine.kinematics`).
 KINEMATICS = ("xyzac-trt", "xyzbc-trt", "5axiskins")
@@ -72,6 +74,7 @@ OPERATION_DEFAULTS = {
     "end_condition": "bessel",
     "smooth_postures": True,
     "verification": "sampled",
+    "order": "oneway",
     # passes planned at once on a local process pool; None: the machine's cores
     "workers": None,
 }

@@ -241,12 +241,13 @@ def run_context(config: PipelineConfig, progress: bool = False,
     return RunContext(config, verifier, settings, interpolation, apt_tol)
 
 
-def _plan_one(ctx: RunContext, at, progress=False):
-    """Plan, verify and sample one pass: ``(PassOutcome or skipped dict, stage times)``."""
+def _plan_one(ctx: RunContext, at, progress=False, reverse=False):
+    """Plan, verify and sample one pass (cut against the parameter with ``reverse``):
+    ``(PassOutcome or skipped dict, stage times)``."""
     op = ctx.config.operation
     times = {}
     t = time.perf_counter()
-    curve = PassCurve(ctx.surface, op.direction, float(at), ctx.verifier.side)
+    curve = PassCurve(ctx.surface, op.direction, float(at), ctx.verifier.side, bool(reverse))
     band = ctx.verifier.for_pass(curve)
     try:
         res = plan_pass(curve, band, ctx.settings, ctx.interpolation,
@@ -256,7 +257,8 @@ def _plan_one(ctx: RunContext, at, progress=False):
             raise
         _say(progress, f"skipped: {e}")
         times["plan"] = time.perf_counter() - t
-        return {"direction": op.direction, "at": float(at), "reason": str(e)}, times
+        return {"direction": op.direction, "at": float(at), "reverse": bool(reverse),
+                "reason": str(e)}, times
     times["plan"] = time.perf_counter() - t
     t = time.perf_counter()
     x = machine_samples(res.motion, band.cutter.radius, ctx.apt_tol)
@@ -287,13 +289,13 @@ def _plan_one(ctx: RunContext, at, progress=False):
 _WORKER_CONTEXT = {}
 
 
-def _plan_job(config, at):
+def _plan_job(config, at, reverse=False):
     """One pass in a worker process (executor / Dask task)."""
     ctx = _WORKER_CONTEXT.get("ctx")
     if ctx is None or ctx.config != config:
         ctx = run_context(config)
         _WORKER_CONTEXT["ctx"] = ctx
-    return _plan_one(ctx, at)
+    return _plan_one(ctx, at, reverse=reverse)
 
 
 @dataclass(frozen=True, eq=False)
@@ -359,16 +361,17 @@ def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
 
 
 def _plan_passes(ctx: RunContext, executor, progress, stages: _Stages, passes):
-    """Plan the passes at ``passes``: ``(outcomes, skipped)`` in their order."""
+    """Plan the passes ``passes`` (``(at, reverse)`` each): ``(outcomes, skipped)`` in
+    their order."""
     config, op = ctx.config, ctx.config.operation
     if executor is None:
-        results = [_plan_one(ctx, at, progress) for at in passes]
+        results = [_plan_one(ctx, at, progress, rev) for at, rev in passes]
     else:
-        futures = [executor.submit(_plan_job, config, float(at)) for at in passes]
+        futures = [executor.submit(_plan_job, config, float(at), bool(rev)) for at, rev in passes]
         results = []
         for i, f in enumerate(futures):
             results.append(f.result())
-            _say(progress, f"pass {i + 1}/{len(futures)} ({op.direction}={passes[i]:g}) planned")
+            _say(progress, f"pass {i + 1}/{len(futures)} ({op.direction}={passes[i][0]:g}) planned")
     outcomes, skipped = [], []
     for item, times in results:
         for k, v in times.items():
@@ -389,49 +392,62 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     measured between two neighbours exceeds ``h`` (:func:`~camkit.toolpath.finish.strip_scallop`),
     ``ceil(sqrt(scallop / h))`` strips in its place (the scallop grows as the square of
     the spacing; at least two, at most ``MAX_SPLIT``), their passes planned and measured in
-    turn (a verify-and-modify loop across passes). Returns ``(outcomes, skipped, finish
-    record)``."""
+    turn (a verify-and-modify loop across passes). With ``order: zigzag`` every second
+    pass (in the order across the region) is cut the other way; a pass whose place in
+    that order changes is planned again in its new direction (each position at most
+    once each way), and the strips beside it are measured again. Returns ``(outcomes,
+    skipped, finish record)``."""
     config, op = ctx.config, ctx.config.operation
     v = ctx.verifier
     region = _region(config, ctx.surface)
     h = op.stepover
+    zig = op.order == "zigzag"
     span = np.diff(region[0 if op.direction == "v" else 1])[0]
     first = initial_passes(ctx.surface, op.direction, region, h, v.cutter.radius, op.lead,
                            op.tilt, v.side)
     _say(progress, f"stepover: {len(first)} passes for scallop {h:g} (first guess)")
-    outcomes, skipped = _plan_passes(ctx, executor, progress, stages, list(first))
-    measured = {}
+    ats, planned, dead, skipped, measured = sorted(map(float, first)), {}, set(), [], {}
+    plans = 0
     for _ in range(MAX_FINISH_ROUNDS):
-        outcomes.sort(key=lambda o: o.result.at)
-        todo = []
+        while True:  # every live position planned in the direction its place asks for
+            live = [a for a in ats if a not in dead]
+            wanted = [(a, zig and i % 2 == 1) for i, a in enumerate(live)]
+            todo = [k for k in wanted if k not in planned]
+            if not todo:
+                break
+            new, sk = _plan_passes(ctx, executor, progress, stages, todo)
+            plans += len(todo)
+            planned.update({(o.result.at, o.result.reverse): o for o in new})
+            dead.update(s_["at"] for s_ in sk)
+            skipped += sk
+        outcomes = [planned[k] for k in wanted]
+        inserts = []
         for a, b in zip(outcomes[:-1], outcomes[1:], strict=True):
-            key = (a.result.at, b.result.at)
+            key = ((a.result.at, a.result.reverse), (b.result.at, b.result.reverse))
             if key not in measured:
                 measured[key] = strip_scallop(ctx.surface, op.direction, v.side, v.cutter.radius,
-                                              *key, [a.result, b.result])
+                                              a.result.at, b.result.at, [a.result, b.result])
             wide = b.result.at - a.result.at > MIN_PASS_GAP * span
             if measured[key][0] > h and wide:
                 # the scallop grows as the square of the spacing: k strips of a k-th each
                 k = int(np.ceil(np.sqrt(min(measured[key][0], MAX_SPLIT ** 2 * h) / h)))
                 k = max(2, k)
-                todo += list(a.result.at + (b.result.at - a.result.at) * np.arange(1, k) / k)
-        if not todo:
+                inserts += list(a.result.at + (b.result.at - a.result.at) * np.arange(1, k) / k)
+        if not inserts:
             break
-        _say(progress, f"stepover: {len(todo)} passes inserted where the scallop exceeds {h:g}")
-        new, sk = _plan_passes(ctx, executor, progress, stages, todo)
-        outcomes += new
-        skipped += sk
-    outcomes.sort(key=lambda o: o.result.at)
-    pairs = list(zip(outcomes[:-1], outcomes[1:], strict=True))
-    strips = [measured.get((a.result.at, b.result.at)) for a, b in pairs]
-    strips = [s for s in strips if s is not None]
-    worst = max(strips, default=(0.0, (np.nan, np.nan), 0, 0), key=lambda s: s[0])
-    reached, total = sum(s[2] for s in strips), sum(s[3] for s in strips)
+        _say(progress, f"stepover: {len(inserts)} passes inserted where the scallop exceeds {h:g}")
+        ats = sorted(ats + [float(x) for x in inserts])
+    strips = [measured.get(((a.result.at, a.result.reverse), (b.result.at, b.result.reverse)))
+              for a, b in zip(outcomes[:-1], outcomes[1:], strict=True)]
+    strips = [s_ for s_ in strips if s_ is not None]
+    worst = max(strips, default=(0.0, (np.nan, np.nan), 0, 0), key=lambda s_: s_[0])
+    reached, total = sum(s_[2] for s_ in strips), sum(s_[3] for s_ in strips)
     length = float(sum(np.linalg.norm(np.diff(o.tips, axis=0), axis=1).sum() for o in outcomes))
     return outcomes, skipped, {
         "max_scallop": worst[0], "scallop_limit": h,
         "covered_fraction": reached / total if total else 1.0,
-        "passes": len(outcomes), "first_guess_passes": int(len(first)),
+        "passes": len(outcomes), "first_guess_passes": int(len(first)), "plans": plans,
+        "order": op.order,
         "path_length": length, "cutting_time_s": 60.0 * length / config.output.feedrate,
         "worst_uv": list(worst[1])}
 
@@ -442,7 +458,9 @@ def _plan_with(ctx: RunContext, executor, progress, stages: _Stages) -> Plan:
     if op.stepover is not None:
         outcomes, skipped, finish = _finish(ctx, executor, progress, stages)
     else:
-        outcomes, skipped = _plan_passes(ctx, executor, progress, stages, list(op.passes))
+        zig = op.order == "zigzag"
+        outcomes, skipped = _plan_passes(ctx, executor, progress, stages,
+                                         [(at, zig and i % 2 == 1) for i, at in enumerate(op.passes)])
     if outcomes:
         t = time.perf_counter()
         limits = Limits(deviation=op.tolerance, gouge=op.gouge_tolerance)
@@ -476,7 +494,7 @@ def _pass_summary(o: PassOutcome):
     r, c, a = o.result, o.result.check, o.apt_check
     cls = r.cls
     return {
-        "direction": r.direction, "at": r.at, "n_cl": int(len(cls)),
+        "direction": r.direction, "at": r.at, "reverse": bool(r.reverse), "n_cl": int(len(cls)),
         "n_modifications": r.n_modifications, "max_gouge": c.max_gouge,
         "max_deviation": c.max_deviation, "collisions": c.collisions,
         "max_collision_depth": c.max_collision,

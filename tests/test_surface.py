@@ -520,10 +520,13 @@ def test_tessellation_region_whole_domain_and_blocks_identical(paper, teapot, wh
     monkeypatch.setattr(tess_mod, "TESS_BLOCK_POINTS", 300)
     monkeypatch.setattr(tess_mod, "TESS_BLOCK_FACES", 97)
     same.append(s.tessellate(1e-3))
+    # equal up to rounding: numpy's SIMD reductions sum blocks of other sizes in another
+    # order on some CPUs (seen: one ulp of the chordal error)
     for t in same:
-        assert t.chordal_error == ref.chordal_error
-        for k in ("vertices", "faces", "uv"):
-            np.testing.assert_array_equal(getattr(t, k), getattr(ref, k))
+        assert t.chordal_error == pytest.approx(ref.chordal_error, rel=1e-12)
+        np.testing.assert_array_equal(t.faces, ref.faces)
+        for k in ("vertices", "uv"):
+            np.testing.assert_allclose(getattr(t, k), getattr(ref, k), rtol=0, atol=1e-12)
 
 
 def test_tessellation_region_rejects_bad_regions(paper):

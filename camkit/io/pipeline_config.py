@@ -19,9 +19,10 @@ Keys (``*`` = required)::
                     max_iterations int in [1, 1000]; samples_per_segment int in
                     [4, 4096]; at most 100000 passes;
                     on_infeasible error|skip; end_condition bessel|natural;
-                    smooth_postures bool; verification sampled|certified; workers
-                    int in [1, 1024] (default: the machine's cores; 1 plans in this
-                    process)
+                    smooth_postures bool; verification sampled|certified; order
+                    oneway|zigzag (zigzag: every second pass cut the other way);
+                    workers int in [1, 1024] (default: the machine's cores; 1 plans
+                    in this process)
     output:         dir (relative to the pipeline file; default out/<name>);
                     report bool; feedrate > 0; rapid_clearance > 0 (model units);
                     gcode linuxcnc|linuxcnc-tcp|fanuc-tcp (needs machine) and
@@ -63,6 +64,7 @@ from camkit.options import (
     KINEMATICS,
     ON_INFEASIBLE,
     OPERATION_DEFAULTS,
+    ORDERS,
     ORIENTATIONS,
     OUTPUT_DEFAULTS,
     STRATEGIES,
@@ -94,7 +96,8 @@ OPERATION_KEYS = ("strategy", "direction", "passes", "cc_tolerance", "tolerance"
                   "gouge_tolerance", "lead", "tilt", "max_lead", "max_tilt", "lead_step",
                   "tilt_step", "tool_side", "orientation", "max_iterations",
                   "samples_per_segment", "on_infeasible", "end_condition",
-                  "smooth_postures", "verification", "workers", "stepover", "region")
+                  "smooth_postures", "verification", "workers", "stepover", "region",
+                  "order")
 OUTPUT_KEYS = ("dir", "report", "feedrate", "rapid_clearance", "gcode", "spindle_speed")
 
 
@@ -142,6 +145,7 @@ class OperationSpec:
     end_condition: str = OPERATION_DEFAULTS["end_condition"]
     smooth_postures: bool = OPERATION_DEFAULTS["smooth_postures"]
     verification: str = OPERATION_DEFAULTS["verification"]
+    order: str = OPERATION_DEFAULTS["order"]
     workers: int | None = OPERATION_DEFAULTS["workers"]
 
 
@@ -273,6 +277,7 @@ def _operation(ctx: Ctx, data) -> OperationSpec:
         end_condition=pick("end_condition", END_CONDITIONS),
         smooth_postures=ctx.boolean(d, sec, "smooth_postures", _OP["smooth_postures"]),
         verification=pick("verification", VERIFICATIONS),
+        order=pick("order", ORDERS),
         workers=(None if d.get("workers") is None else
                  ctx.integer(d, sec, "workers", 1, low=1, high=MAX_WORKERS)),
         stepover=_stepover(ctx, d), region=_region(ctx, d))

@@ -230,6 +230,15 @@ def verify_apt(surface_path, apt_path, radius, length, stock=None, out_dir=None,
 ROUND_SAMPLES = 24
 
 
+def _surface_w(r, surface, w):
+    """Surface parameters along pass ``r`` (a PassResult) of its running parameters ``w``."""
+    if not getattr(r, "reverse", False):
+        return w
+    (u0, u1), (v0, v1) = surface.domain
+    lo, hi = (v0, v1) if r.direction == "v" else (u0, u1)
+    return (lo + hi) - w
+
+
 def _round_views(r, surface, radius):
     """Per verify-and-modify round (paper Fig. 9): the CC-point path ``P(0, t)`` of the
     motion, its CLs, the gouging/colliding samples and the design points out of tolerance."""
@@ -237,7 +246,7 @@ def _round_views(r, surface, radius):
     out = []
     for motion, gouge_x, fit_w in getattr(r, "history", ()):
         x = np.linspace(*motion.domain, ROUND_SAMPLES * motion.n_segments + 1)
-        fw = np.asarray(fit_w, float)
+        fw = _surface_w(r, surface, np.asarray(fit_w, float))
         at = np.full(len(fw), float(r.at))
         uu, vv = (at, fw) if r.direction == "v" else (fw, at)
         out.append({"path": motion.transform(x, cc), "cl": motion.transform(motion.knots, cc),
@@ -301,7 +310,7 @@ def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=DE
         r = p.result
         v = {"name": f"pass {i + 1}: {r.direction} = {r.at}", "tips": p.tips, "axes": p.axes}
         try:
-            w0 = np.asarray(r.initial_w, float)
+            w0 = _surface_w(r, surface, np.asarray(r.initial_w, float))
             at = np.full(len(w0), float(r.at))
             uu, vv = (at, w0) if r.direction == "v" else (w0, at)
             v["before"] = {"points": surface.evaluate(uu, vv),

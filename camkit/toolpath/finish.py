@@ -100,7 +100,14 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results):
     """
     f = (np.arange(ACROSS_SAMPLES) + 1) / (ACROSS_SAMPLES + 1)
     p = pa + f * (pb - pa)
-    w0, w1 = results[0].cls.w[0], results[0].cls.w[-1]
+    # the surface parameter along each pass at its CLs, increasing (a pass cut against the
+    # parameter, ``order: zigzag``, has its CLs the other way round)
+    along = []
+    for r in results:
+        ws = r.cls.uv[:, 1 if direction == "v" else 0]
+        knots = np.asarray(r.motion.knots, float)
+        along.append((ws, knots) if ws[0] <= ws[-1] else (ws[::-1], knots[::-1]))
+    w0, w1 = along[0][0][0], along[0][0][-1]
     # a pass starts and ends with its CC point on the boundary, where the rim beside the
     # CC point lags behind it: the last cutter radius of each end is the lead-in/out's
     u_e, v_e = ((np.full(2, pa), np.array([w0, w1])) if direction == "v" else
@@ -114,8 +121,8 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results):
     n = side * np.cross(d.su, d.sv)
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     left = np.full(len(u), np.inf)
-    for r in results:
-        x_seed = np.interp(W.ravel(), r.cls.w, r.motion.knots)
+    for r, (ws, knots) in zip(results, along, strict=True):
+        x_seed = np.interp(W.ravel(), ws, knots)
         h, _ = swept_deviation(r.motion, radius, d.point, n, x_seed)
         left = np.minimum(left, np.where(np.isfinite(h), h, np.inf))
     k = int(np.argmax(left))

@@ -59,22 +59,35 @@ def tool_side_sign(surface, tool_side=options.OPERATION_DEFAULTS["tool_side"]):
 class PassCurve:
     """The iso-parametric pass ``S(at, w)`` (direction ``v``) or ``S(w, at)`` (direction ``u``).
 
-    ``w`` is the running parameter; the cutting direction is increasing ``w``.
+    ``w`` is the running parameter; the cutting direction is increasing ``w``. With
+    ``reverse`` the pass is cut the other way: the running parameter ``w`` stands for
+    the surface parameter ``lo + hi - w`` (``(lo, hi)`` its domain), so that everything
+    downstream (CC points, frames, the lead in the feed direction) still runs with
+    increasing ``w``.
     """
 
     surface: Surface
     direction: str
     at: float
     side: float
+    reverse: bool = False
 
     @property
     def domain(self) -> tuple[float, float]:
         (u0, u1), (v0, v1) = self.surface.domain
         return (v0, v1) if self.direction == "v" else (u0, u1)
 
+    def surface_parameter(self, w):
+        """The surface parameter along the pass of running parameters ``w (...)``."""
+        w = np.asarray(w, dtype=float)
+        if self.reverse:
+            lo, hi = self.domain
+            return (lo + hi) - w
+        return w
+
     def uv(self, w):
         """Surface parameters ``(..., 2)`` of running parameters ``w (...)``."""
-        w = np.asarray(w, dtype=float)
+        w = self.surface_parameter(w)
         fixed = np.full_like(w, self.at)
         return np.stack([fixed, w] if self.direction == "v" else [w, fixed], axis=-1)
 
@@ -91,6 +104,8 @@ class PassCurve:
             dw, dww = d.sv, d.svv
         else:
             dw, dww = d.su, d.suu
+        if self.reverse:  # d/dw of S(lo + hi - w): the first derivative turns, the second not
+            dw = -dw
         normal = self.side * self.surface.normal(uv[..., 0], uv[..., 1])
         return d.point, dw, dww, normal
 

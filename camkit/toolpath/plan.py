@@ -123,6 +123,9 @@ class PassResult:
     certificate : Certificate or None
         The bound over the whole continuous motion (None for a path that is not a
         rational motion).
+    reverse : bool
+        Cut against the surface parameter (:class:`~camkit.toolpath.frames.PassCurve`):
+        the running parameters ``w`` above stand for ``lo + hi - w``.
     """
 
     direction: str
@@ -136,6 +139,7 @@ class PassResult:
     initial_default_gouge: np.ndarray
     initial_default_collision: np.ndarray
     certificate: Certificate | None = None
+    reverse: bool = False
 
     @property
     def n_modifications(self) -> int:
@@ -256,7 +260,8 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         if settings.smooth:
             cls = _smooth(curve, cls, verifier, accept)
     return PassResult(curve.direction, float(curve.at), cls.on(curve).aligned(), path, check,
-                      tuple(rounds), tuple(history), initial_w, g0, c0, certificate)
+                      tuple(rounds), tuple(history), initial_w, g0, c0, certificate,
+                      curve.reverse)
 
 
 def _certificate_line(c: Certificate) -> str:
