@@ -121,6 +121,25 @@ def test_on_a_plane_the_bound_is_the_closed_form_gouge_within_1e_6():
     assert exact - 1e-6 <= c.gouge_found <= exact + 1e-12
 
 
+@pytest.mark.parametrize("levels, resolution", [(6, 1e-7), (64, 1e-9), (64, 0.0)])
+def test_out_of_levels_the_bound_is_undecided_not_a_crash(monkeypatch, levels, resolution):
+    """Review: with the levels used up the bookkeeping once mixed the split children's
+    groups with their parents' bounds and crashed."""
+    import camkit.verify.certificate as cert
+
+    monkeypatch.setattr(cert, "CERT_MAX_LEVELS", levels)
+    heights = [0.02, -0.03, 0.01, 0.005]
+    t = np.linspace(0.0, 1.0, 200_001)
+    tip_z = sum(comb(3, i) * t ** i * (1 - t) ** (3 - i) * heights[i] for i in range(4))
+    exact = -(tip_z - R * np.sin(np.deg2rad(10.0))).min()
+    c = cert.certify_motion(tilted_translation(heights), plane(), FlatEndCutter(R, L), 1.0, 0.2,
+                            resolution=resolution)
+    # undecided (the resolution not reached), but what it bounds is still a bound
+    assert not c.decided
+    assert c.gouge_bound >= exact and c.collision_bound == 0.0
+    assert c.certified == (c.gouge_bound <= 0.2)
+
+
 def test_on_a_plane_a_motion_clear_of_it_has_a_zero_bound():
     m = tilted_translation([0.2, 0.25, 0.3, 0.2])                      # 0.15 above at least
     c = certify_motion(m, plane(), FlatEndCutter(R, L), 1.0, GOUGE_TOL)

@@ -758,6 +758,7 @@ def _bound_parts(motion, hseg, xseg, groups, surf: _Pool, distance: SurfaceDista
             active &= ~stop
         keep = open_ & active[grp]
         ia, js, delta, ext_a, lat = ia[keep], js[keep], delta[keep], ext_a[keep], lat[keep]
+        open_group = grp[keep]   # of the pairs about to be split (their bounds: delta)
         if ia.size == 0:
             break
         # split the side of each open pair that is thicker along the pair's axis
@@ -777,10 +778,9 @@ def _bound_parts(motion, hseg, xseg, groups, surf: _Pool, distance: SurfaceDista
         ls, rs = surf.halves(js[gs], lambda todo: _surface_halves(surf, todo))
         ia = np.concatenate([la, ra, ia[gs], ia[gs]])
         js = np.concatenate([js[ga], js[ga], ls, rs])
-    else:
-        grp = part_group[pool.part[ia]]
-        decided[active] = False
-        np.maximum.at(last, grp, delta)
+    else:  # out of levels: the groups with open pairs are undecided at their bounds
+        decided[np.unique(open_group)] = False
+        np.maximum.at(last, open_group, delta)
     bounds = []
     for g in range(n_g):
         beyond = found[g] > limit
