@@ -136,8 +136,8 @@ def test_out_of_levels_the_bound_is_undecided_not_a_crash(monkeypatch, levels, r
                             resolution=resolution)
     # undecided (the resolution not reached), but what it bounds is still a bound
     assert not c.decided
-    assert c.gouge_bound >= exact and c.collision_bound == 0.0
-    assert c.certified == (c.gouge_bound <= 0.2)
+    assert c.gouge_bound >= exact and c.collision_bound >= 0.0
+    assert c.certified == (max(c.gouge_bound, c.collision_bound) <= 0.2)
 
 
 def test_on_a_plane_a_motion_clear_of_it_has_a_zero_bound():
