@@ -50,7 +50,9 @@ and the FCL scene's surface points inside the cutter cover those).
 **Floating point.** Every comparison is widened by ``FP_MARGIN_ULPS`` units in the last
 place of the scene's largest coordinate: de Casteljau steps are convex combinations
 (each off by at most a few ulps of the coordinates), and fewer than ``CERT_MAX_LEVELS``
-of them, each of at most ``2n`` steps, stand between the input and any hull.
+of them, each of at most ``2n`` steps (and one division and product by the weights: the
+cutter pieces keep Cartesian points and weights, not homogeneous nets), stand between
+the input and any hull.
 
 See ``docs/certificate.md``.
 """
@@ -90,6 +92,8 @@ PAIR_BLOCK = 16384
 WITNESS_PIECES = 256
 #: Floating-point margin in ulps of the scene's largest coordinate (module notes).
 FP_MARGIN_ULPS = 4096
+#: Motion segments certified at a time (each chunk with its own pools of pieces).
+CERT_CHUNK_SEGMENTS = 16
 #: Once the deepest point found is within the resolution of the limit (so that it no
 #: longer moves the threshold), the witness search runs every this many levels only.
 PROBE_STRIDE = 4
@@ -374,7 +378,7 @@ def _halve_boxes(box, axes, n_axes):
 def _cutter_halves(pool, todo, axes) -> dict:
     """Arrays of the halves of cutter pieces ``todo`` along ``axes`` (1: motion, 2: line,
     3: arc): left halves, then right."""
-    left, right = _group_split(pool.nets[todo], axes, 3)
+    left, right = _group_split(_homogeneous(pool.flat_t[todo], pool.weight[todo]), axes, 3)
     part = pool.part[todo]
     near = pool.nearest[todo]
     return _cutter_arrays(np.concatenate([left, right]), _halve_boxes(pool.box[todo], axes, 3),
@@ -600,6 +604,15 @@ class _Pool:
         self.n = need
         return ids
 
+    def fresh(self) -> _Pool:
+        """A new pool of this one's root pieces only (no halves), other attributes kept."""
+        ids = np.flatnonzero(self.root)
+        pool = _Pool({k: v[:self.n][ids] for k, v in self.arrays.items()})
+        for k, v in self.__dict__.items():
+            if k not in ("arrays", "n", "left", "right"):
+                setattr(pool, k, v)
+        return pool
+
     def halves(self, ids, make):
         """Children ``(left, right)`` of pieces ``ids``; ``make(todo)`` gives the arrays
         of the halves of pieces not split before (left halves, then right)."""
@@ -611,23 +624,38 @@ class _Pool:
 
 
 def _cutter_arrays(nets, box, part, nearest=None) -> dict:
-    cart = nets[..., :3] / nets[..., 3:]
+    """Cutter pieces with what the pair tests need, one row per piece: the Cartesian
+    control points ``flat_t (m, 3, K)`` and the weights ``weight (m, 2n + 1, 2, 3)`` (the
+    homogeneous net, rebuilt for a split by :func:`_homogeneous`, is not kept: it would
+    double the memory), ``box``, ``part``, the slab, ``nearest`` and ``probed``."""
+    weight = nets[..., 3]
+    cart = nets[..., :3] / weight[..., None]
     flat_t = np.ascontiguousarray(cart.reshape(len(cart), -1, 3).transpose(0, 2, 1))
     n, d, w = _slabs(flat_t)
-    return {"nets": nets, "box": box, "part": part, "flat_t": flat_t, "slab_n": n,
+    return {"weight": weight, "box": box, "part": part, "flat_t": flat_t, "slab_n": n,
             "slab_d": d, "slab_w": w,
             "nearest": np.full(len(nets), np.inf) if nearest is None else nearest,
             "probed": np.zeros(len(nets), bool)}
 
 
+def _homogeneous(flat_t, weight):
+    """Homogeneous nets ``(m, 2n + 1, 2, 3, 4)`` of cutter pieces from their Cartesian
+    control points ``(m, 3, K)`` and weights ``(m, 2n + 1, 2, 3)``."""
+    cart = flat_t.transpose(0, 2, 1).reshape(weight.shape + (3,))
+    return np.concatenate([cart * weight[..., None], weight[..., None]], axis=-1)
+
+
 def _bound_parts(motion, hseg, xseg, groups, surf: _Pool, distance: SurfaceDistance,
-                 limit, resolution, margin, max_pairs) -> list[Bound]:
+                 limit, resolution, margin, max_pairs, found0=None) -> list[Bound]:
     """The refinement of the module notes for groups of cutter parts, one bound each.
 
     ``groups`` is a sequence of ``(k_g, 2, 3, 4)`` part nets (:func:`cutter_parts`); the
     groups are refined together (one pass over the levels, shared pools) but decided
     apart: each has its own deepest point, threshold, pair budget and bound. ``surf`` is
-    the pool of surface pieces (:func:`_surface_pool`).
+    the pool of surface pieces (:func:`_surface_pool`). ``found0 (n_g,)``: depths
+    already reached elsewhere in the motion (the thresholds start from them; a group
+    already beyond the limit only gets its covering first-level bound); ``max_pairs``
+    per group, ``(n_g,)`` or a number.
     """
     part_nets = np.concatenate(groups)
     n_g = len(groups)
@@ -643,7 +671,8 @@ def _bound_parts(motion, hseg, xseg, groups, surf: _Pool, distance: SurfaceDista
     roots = np.flatnonzero(surf.root)
     ia = np.repeat(np.arange(pool.n), roots.size)
     js = np.tile(roots, pool.n)
-    found, settled, last = np.zeros(n_g), np.zeros(n_g), np.zeros(n_g)
+    found = np.zeros(n_g) if found0 is None else np.array(found0, float)
+    settled, last = np.zeros(n_g), np.zeros(n_g)
     pairs = np.zeros(n_g, int)
     witness, worst_x = [None] * n_g, [None] * n_g
     decided, active = np.ones(n_g, bool), np.ones(n_g, bool)
@@ -786,7 +815,7 @@ def _bound_parts(motion, hseg, xseg, groups, surf: _Pool, distance: SurfaceDista
         beyond = found[g] > limit
         bounds.append(Bound(float(max(settled[g], last[g], found[g])), float(found[g]),
                             witness[g] if beyond else None,
-                            witness[g].x if beyond else worst_x[g], int(pairs[g]),
+                            witness[g].x if beyond and witness[g] else worst_x[g], int(pairs[g]),
                             bool(decided[g] or beyond)))
     return bounds
 
@@ -833,10 +862,19 @@ def certify_motion(motion: RationalMotion, surface: Surface, cutter: FlatEndCutt
     scale = max(float(np.abs(surface.control_points).max()), float(np.abs(tips).max()),
                 cutter.length + cutter.radius)
     margin = FP_MARGIN_ULPS * np.finfo(float).eps * scale
-    surf = _surface_pool(surface, side)
-    bottom, top = cutter_parts(cutter, z_split)
-    g, c = _bound_parts(motion, hseg, xseg, (bottom, top), surf, distance, limit, resolution,
-                        margin, max_pairs)
+    roots = _surface_pool(surface, side)
+    parts = cutter_parts(cutter, z_split)
+    # a few segments at a time, each with fresh pools: the memory is that of a chunk
+    # (the pieces of a whole fine pass ran to some 300 MB), the depths found carry on
+    merged = [None, None]
+    for c0 in range(0, len(hseg), CERT_CHUNK_SEGMENTS):
+        chunk = slice(c0, c0 + CERT_CHUNK_SEGMENTS)
+        found0 = [0.0 if m is None else m.found for m in merged]
+        budget = [max_pairs - (0 if m is None else m.pairs) for m in merged]
+        got = _bound_parts(motion, hseg[chunk], xseg[chunk], parts, roots.fresh(), distance,
+                           limit, resolution, margin, np.array(budget), found0)
+        merged = [b if m is None else _merge(m, b) for m, b in zip(merged, got, strict=True)]
+    g, c = merged
     certified = g.bound <= limit and c.bound <= limit
     witness = g.witness or c.witness
     worst = g if g.bound >= c.bound else c
@@ -844,3 +882,13 @@ def certify_motion(motion: RationalMotion, surface: Surface, cutter: FlatEndCutt
                        g.pairs + c.pairs, time.perf_counter() - t0, witness,
                        witness.x if witness else worst.worst_x,
                        g.decided and c.decided, float(margin))
+
+
+def _merge(a: Bound, b: Bound) -> Bound:
+    """The bound of one group over two stretches of the motion (``b`` refined after ``a``,
+    starting from ``a.found``)."""
+    deeper = b if b.found > a.found else a
+    worse = b if b.bound > a.bound else a
+    return Bound(max(a.bound, b.bound), max(a.found, b.found), deeper.witness or a.witness,
+                 deeper.witness.x if deeper.witness else worse.worst_x, a.pairs + b.pairs,
+                 a.decided and b.decided)
