@@ -88,7 +88,11 @@ def test_camkit_run_writes_the_report_when_asked(tmp_path):
         assert (out / name).is_file()
     v = json.loads((out / "verify.json").read_text())
     assert v["gouge_points"] == 0 and v["max_gouge"] <= 0.001 + v["resolution"]
-    assert "data:image/png;base64," in (out / "report.html").read_text()
+    page = (out / "report.html").read_text()
+    assert "data:image/png;base64," in page
+    # the pass order and the routes the planner chose
+    assert "<h2>Pass order and links</h2>" in page
+    assert "<td>forward</td><td>axial</td><td>axial</td><td>-</td>" in page
 
 
 def test_verdict_says_what_is_left_how_much_and_where():

@@ -363,6 +363,30 @@ text-align:left}th{background:#f4f4f4}img{max-width:100%}.bad{color:#b00;font-we
 .ok{color:#070;font-weight:bold}"""
 
 
+def _order_table(passes) -> list[str]:
+    """The passes in cutting order with their direction and non-cutting routes (the
+    section is left out when the passes carry no routes)."""
+    rows = []
+    for i, p in enumerate(passes):
+        r = p.get("routes")
+        if r is None:
+            continue
+        rows.append(f"<tr><td>{i + 1}</td><td>{html.escape(str(p.get('name', '')))}</td>"
+                    f"<td>{'back' if p.get('reverse') else 'forward'}</td>"
+                    f"<td>{html.escape(str(r.get('approach')))}</td>"
+                    f"<td>{html.escape(str(r.get('retract')))}</td>"
+                    f"<td>{html.escape(str(r.get('to_next') or '-'))}</td></tr>")
+    if not rows:
+        return []
+    return ["<h2>Pass order and links</h2>",
+            "<table><tr><th>#</th><th>pass</th><th>cut</th><th>approach</th><th>retract</th>"
+            f"<th>link to the next</th></tr>{''.join(rows)}</table>",
+            "<p>Routes (toolpath.apt, FORMATS.md section 6): axial = up the tool axis, "
+            "normal = up the surface normal, tangent = along the pass beyond its end; "
+            "direct = straight to the next approach, safe = over the safe plane. Each is "
+            "the first of its kind clear of the part.</p>"]
+
+
 def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=None,
                  radius=None, title="camkit material-removal verification",
                  progress=False, joints=None):
@@ -380,8 +404,10 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
         gouge per pose from the program's own checks; > 0 is a gouge), ``before``
         (``{"points": (k, 3) CC points, "gouge": (k,)}``: the default posture's gouge
         before correction, paper Fig. 8a), ``fit_h`` (``(x, h)`` material left along
-        the pass from the exact swept surface) and ``rounds`` (per verify-and-modify
-        round: ``path``, ``cl``, ``gouge``, ``fit`` point arrays, paper Fig. 9).
+        the pass from the exact swept surface), ``rounds`` (per verify-and-modify
+        round: ``path``, ``cl``, ``gouge``, ``fit`` point arrays, paper Fig. 9),
+        ``reverse`` (cut back, ``order: zigzag``) and ``routes`` (``{approach, retract,
+        to_next}`` kinds: the pass-order table).
     deviation_map : camkit.removal.compare.DeviationMap
     summary : dict
         Shown as a table (the ``verify.json`` or ``summary.json`` content).
@@ -472,6 +498,7 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
              "<h2>Material left beyond tolerance (in band)</h2>",
              ("<table><tr><th>#</th><th>points</th><th>max</th><th>at</th></tr>"
               f"{excess}</table>" if excess else "<p>none</p>"),
+             *_order_table(passes),
              "<h2>Per pass</h2>"]
     for p, f, fr in zip(passes, figs_pass, figs_rounds, strict=False):  # see the figures
         parts.append(f"<h3>{html.escape(str(p.get('name', 'pass')))}</h3>"

@@ -308,7 +308,11 @@ def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=DE
     views = []
     for i, p in enumerate(result.passes):
         r = p.result
-        v = {"name": f"pass {i + 1}: {r.direction} = {r.at}", "tips": p.tips, "axes": p.axes}
+        v = {"name": f"pass {i + 1}: {r.direction} = {r.at}", "tips": p.tips, "axes": p.axes,
+             "reverse": bool(getattr(r, "reverse", False))}
+        routes = result.summary.get("links", {}).get("routes", [])
+        if i < len(routes):
+            v["routes"] = routes[i]
         try:
             w0 = _surface_w(r, surface, np.asarray(r.initial_w, float))
             at = np.full(len(w0), float(r.at))
