@@ -22,7 +22,7 @@ from camkit.geometry import dualquat as dqm
 from camkit.geometry.bezier_patches import bezier_patches, normal_net
 from camkit.motion.rational_motion import RationalMotion
 from camkit.toolpath.frames import tool_side_sign
-from camkit.verify.certificate import certify_motion
+from camkit.verify.certificate import CERT_RESOLUTION_FRACTION, certify_motion
 from camkit.verify.distance import SurfaceDistance
 from camkit.verify.interference import InterferenceChecker
 
@@ -177,7 +177,30 @@ def test_a_paper_pass_lowered_into_the_surface_is_never_certified(paper_run, dz)
     assert np.allclose(p, w.point, atol=1e-12)
     sd, _ = SurfaceDistance(res.surface, side)(p[None])
     assert -sd[0] == pytest.approx(w.depth, abs=1e-12) and w.depth > GOUGE_TOL
-    assert c.gouge_bound >= dense_depths(m, res.surface, side, per_segment=24, rim=240)[0]
+    deepest = dense_depths(m, res.surface, side, per_segment=24, rim=240)[0]
+    assert c.gouge_bound >= deepest
+    # review: the refinement used to stop at the first witness, leaving the hulls of the
+    # first levels (a bound near the cutter length, 3.3); it now goes on to twice the
+    # witness's depth plus the resolution
+    assert c.gouge_bound <= 2.0 * c.gouge_found + CERT_RESOLUTION_FRACTION * GOUGE_TOL + 1e-9
+
+
+def test_chunks_give_the_bound_of_one_chunk(paper_run, monkeypatch):
+    """The motion certified a few segments at a time bounds it as a whole does."""
+    import camkit.verify.certificate as cert
+
+    res, _ = paper_run
+    side = tool_side_sign(res.surface)
+    m = lowered(res.passes[0].result.motion, 0.0003)
+    out = {}
+    for n in (1000, 5):
+        monkeypatch.setattr(cert, "CERT_CHUNK_SEGMENTS", n)
+        out[n] = cert.certify_motion(m, res.surface, FlatEndCutter(R, L), side, GOUGE_TOL)
+    deepest = dense_depths(m, res.surface, side, per_segment=24, rim=240)[0]
+    for c in out.values():
+        assert c.gouge_bound >= deepest and c.decided
+        assert c.gouge_bound <= deepest + CERT_RESOLUTION_FRACTION * GOUGE_TOL + 1e-9
+    assert out[5].certified == out[1000].certified
 
 
 # ------------------------------------------------------------------------ other surfaces

@@ -36,7 +36,9 @@ more to the bound (the surface piece's thickness along ``a``, the cutter piece's
 thickness), each halved once and shared by all its pairs. Meanwhile the centres and
 lowest corners of the worst undecided cutter pieces are measured exactly (the motion's
 pose, the sampled checks' signed distance): the deepest such point is a witness, and
-once it is beyond the limit the motion is not certified.
+once it is beyond the limit the motion is not certified (the refinement then goes on
+only until the bound is within twice the witness's depth plus ``resolution``: a figure
+of the gouge, not of the first hulls).
 
 ``gouge_bound`` covers the bottom face and the side up to the sampled checks' lowest
 side circle (``InterferenceChecker.side_z_min``: the region the rim stands for);
@@ -92,6 +94,9 @@ PAIR_BLOCK = 16384
 WITNESS_PIECES = 256
 #: Floating-point margin in ulps of the scene's largest coordinate (module notes).
 FP_MARGIN_ULPS = 4096
+#: A motion with a witness beyond the limit is refined until its bound is within this
+#: fraction of the witness's depth above it (plus the resolution).
+NOT_CERTIFIED_SLACK = 1.0
 #: Motion segments certified at a time (each chunk with its own pools of pieces).
 CERT_CHUNK_SEGMENTS = 16
 #: Once the deepest point found is within the resolution of the limit (so that it no
@@ -645,6 +650,15 @@ def _homogeneous(flat_t, weight):
     return np.concatenate([cart * weight[..., None], weight[..., None]], axis=-1)
 
 
+def _threshold(found, resolution, limit):
+    """Where a pair is settled, per group ``(n_g,)``: within ``resolution`` of the deepest
+    point found and within the limit; once a point beyond the limit is found (not
+    certified), within ``NOT_CERTIFIED_SLACK`` times its depth plus ``resolution``, so
+    that the bound of a gouging motion is still a figure of it."""
+    return np.where(found > limit, (1.0 + NOT_CERTIFIED_SLACK) * found + resolution,
+                    np.minimum(found + resolution, limit))
+
+
 def _bound_parts(motion, hseg, xseg, groups, surf: _Pool, distance: SurfaceDistance,
                  limit, resolution, margin, max_pairs, found0=None) -> list[Bound]:
     """The refinement of the module notes for groups of cutter parts, one bound each.
@@ -654,7 +668,7 @@ def _bound_parts(motion, hseg, xseg, groups, surf: _Pool, distance: SurfaceDista
     apart: each has its own deepest point, threshold, pair budget and bound. ``surf`` is
     the pool of surface pieces (:func:`_surface_pool`). ``found0 (n_g,)``: depths
     already reached elsewhere in the motion (the thresholds start from them; a group
-    already beyond the limit only gets its covering first-level bound); ``max_pairs``
+    already beyond the limit is refined to :func:`_threshold`'s slack); ``max_pairs``
     per group, ``(n_g,)`` or a number.
     """
     part_nets = np.concatenate(groups)
@@ -723,7 +737,7 @@ def _bound_parts(motion, hseg, xseg, groups, surf: _Pool, distance: SurfaceDista
         alive &= near_lo <= pool.nearest[ia]
         ia, js, delta, ext_a, lat, near_lo = (v[alive] for v in (ia, js, delta, ext_a, lat, near_lo))
         grp = part_group[pool.part[ia]]
-        open_ = delta > np.minimum(found + resolution, limit)[grp]
+        open_ = delta > _threshold(found, resolution, limit)[grp]
         # measure the worst undecided pieces not measured before: the witness search
         stride = np.where(found + resolution >= limit, PROBE_STRIDE, 2)
         fresh = open_ & ~pool.probed[ia] & (_level % stride == 0)[grp]
@@ -769,19 +783,18 @@ def _bound_parts(motion, hseg, xseg, groups, surf: _Pool, distance: SurfaceDista
                     witness[g] = Witness(float(xc[j]), tuple(map(float, local[j])),
                                          tuple(map(float, world[j])), found[g],
                                          tuple(map(float, uv[j])))
-            open_ = delta > np.minimum(found + resolution, limit)[grp]
+            open_ = delta > _threshold(found, resolution, limit)[grp]
         for g in range(n_g):  # the worst undecided place, as the witness search orders them
             og = np.flatnonzero(open_ & (grp == g))
             if og.size:
                 worst_x[g] = float(pool.box[ia[og[np.argmin(near_lo[og] - delta[og])]], :2].mean())
-        # a group stops when a point beyond the limit is found (then every pair of it
-        # still alive counts, as in the bound below) or when its pairs run out
+        # a group stops when its pairs run out (then every pair of it still open counts,
+        # as in the bound below)
         np.maximum.at(settled, grp[~open_], delta[~open_])
         open_count = np.bincount(grp[open_], minlength=n_g)
-        beyond = active & (found > limit)
-        over = active & ~beyond & ((open_count > CERT_MAX_PAIRS) | (pairs > max_pairs))
+        over = active & ((open_count > CERT_MAX_PAIRS) | (pairs > max_pairs))
         decided[over] = False
-        stop = beyond | over
+        stop = over
         if stop.any():
             np.maximum.at(last, grp[open_ & stop[grp]], delta[open_ & stop[grp]])
             active &= ~stop
@@ -886,9 +899,10 @@ def certify_motion(motion: RationalMotion, surface: Surface, cutter: FlatEndCutt
 
 def _merge(a: Bound, b: Bound) -> Bound:
     """The bound of one group over two stretches of the motion (``b`` refined after ``a``,
-    starting from ``a.found``)."""
+    starting from ``a.found``); a witness beyond the limit decides."""
     deeper = b if b.found > a.found else a
     worse = b if b.bound > a.bound else a
-    return Bound(max(a.bound, b.bound), max(a.found, b.found), deeper.witness or a.witness,
-                 deeper.witness.x if deeper.witness else worse.worst_x, a.pairs + b.pairs,
-                 a.decided and b.decided)
+    witness = deeper.witness or a.witness or b.witness
+    return Bound(max(a.bound, b.bound), max(a.found, b.found), witness,
+                 witness.x if witness else worse.worst_x, a.pairs + b.pairs,
+                 (a.decided and b.decided) or witness is not None)
