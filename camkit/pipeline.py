@@ -380,6 +380,12 @@ def _plan_passes(ctx: RunContext, executor, progress, stages: _Stages, passes):
     return outcomes, skipped
 
 
+def _in_order(ats, order):
+    """``(at, reverse)`` of passes ``ats`` cut in this order: with ``zigzag`` every
+    second one back."""
+    return [(float(a), order == "zigzag" and i % 2 == 1) for i, a in enumerate(ats)]
+
+
 def _region(config, surface):
     op = config.operation
     return tuple(r if r is not None else d for r, d in
@@ -401,7 +407,6 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     v = ctx.verifier
     region = _region(config, ctx.surface)
     h = op.stepover
-    zig = op.order == "zigzag"
     span = np.diff(region[0 if op.direction == "v" else 1])[0]
     first = initial_passes(ctx.surface, op.direction, region, h, v.cutter.radius, op.lead,
                            op.tilt, v.side)
@@ -410,8 +415,7 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     plans = 0
     for _ in range(MAX_FINISH_ROUNDS):
         while True:  # every live position planned in the direction its place asks for
-            live = [a for a in ats if a not in dead]
-            wanted = [(a, zig and i % 2 == 1) for i, a in enumerate(live)]
+            wanted = _in_order([a for a in ats if a not in dead], op.order)
             todo = [k for k in wanted if k not in planned]
             if not todo:
                 break
@@ -458,9 +462,8 @@ def _plan_with(ctx: RunContext, executor, progress, stages: _Stages) -> Plan:
     if op.stepover is not None:
         outcomes, skipped, finish = _finish(ctx, executor, progress, stages)
     else:
-        zig = op.order == "zigzag"
         outcomes, skipped = _plan_passes(ctx, executor, progress, stages,
-                                         [(at, zig and i % 2 == 1) for i, at in enumerate(op.passes)])
+                                         _in_order(op.passes, op.order))
     if outcomes:
         t = time.perf_counter()
         limits = Limits(deviation=op.tolerance, gouge=op.gouge_tolerance)

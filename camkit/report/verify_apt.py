@@ -25,7 +25,7 @@ from camkit.removal.mesh import to_trimesh
 from camkit.removal.simulate import machine
 from camkit.removal.stock import box_stock, offset_stock, stl_stock
 from camkit.report.html import write_report
-from camkit.toolpath.frames import tool_side_sign
+from camkit.toolpath.frames import PassCurve, tool_side_sign
 
 __all__ = ["verify_apt", "report_run", "make_stock", "simulate_and_compare",
            "VERIFY_FORMAT"]
@@ -230,13 +230,11 @@ def verify_apt(surface_path, apt_path, radius, length, stock=None, out_dir=None,
 ROUND_SAMPLES = 24
 
 
-def _surface_w(r, surface, w):
-    """Surface parameters along pass ``r`` (a PassResult) of its running parameters ``w``."""
-    if not getattr(r, "reverse", False):
-        return w
-    (u0, u1), (v0, v1) = surface.domain
-    lo, hi = (v0, v1) if r.direction == "v" else (u0, u1)
-    return (lo + hi) - w
+def _pass_uv(r, surface, w):
+    """Surface parameters ``(k, 2)`` of running parameters ``w`` along pass ``r`` (a
+    PassResult; cut back with ``reverse``), as its :class:`PassCurve` maps them."""
+    curve = PassCurve(surface, r.direction, float(r.at), 1.0, bool(getattr(r, "reverse", False)))
+    return curve.uv(np.asarray(w, float))
 
 
 def _round_views(r, surface, radius):
@@ -246,12 +244,10 @@ def _round_views(r, surface, radius):
     out = []
     for motion, gouge_x, fit_w in getattr(r, "history", ()):
         x = np.linspace(*motion.domain, ROUND_SAMPLES * motion.n_segments + 1)
-        fw = _surface_w(r, surface, np.asarray(fit_w, float))
-        at = np.full(len(fw), float(r.at))
-        uu, vv = (at, fw) if r.direction == "v" else (fw, at)
+        uv = _pass_uv(r, surface, fit_w)
         out.append({"path": motion.transform(x, cc), "cl": motion.transform(motion.knots, cc),
                     "gouge": motion.transform(np.asarray(gouge_x, float), cc),
-                    "fit": surface.evaluate(uu, vv) if len(fw) else np.zeros((0, 3))})
+                    "fit": surface.evaluate(uv[:, 0], uv[:, 1]) if len(uv) else np.zeros((0, 3))})
     return out
 
 
@@ -314,10 +310,8 @@ def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=DE
         if i < len(routes):
             v["routes"] = routes[i]
         try:
-            w0 = _surface_w(r, surface, np.asarray(r.initial_w, float))
-            at = np.full(len(w0), float(r.at))
-            uu, vv = (at, w0) if r.direction == "v" else (w0, at)
-            v["before"] = {"points": surface.evaluate(uu, vv),
+            uv = _pass_uv(r, surface, r.initial_w)
+            v["before"] = {"points": surface.evaluate(uv[:, 0], uv[:, 1]),
                            "gouge": np.asarray(r.initial_default_gouge, float)}
         except Exception:  # noqa: BLE001 - the figure is optional
             v["before"] = None

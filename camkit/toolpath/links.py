@@ -99,19 +99,11 @@ def _unit(v):
     return v / np.linalg.norm(v)
 
 
-def _end_frame(tips, normal, at_start: bool):
-    """Tip, unit feed tangent (pointing into the pass at its start, out of it at its end)
-    and the tool-side unit normal at one end of a pass."""
-    if at_start:
-        return tips[0], _unit(tips[1] - tips[0]), normal
-    return tips[-1], _unit(tips[-1] - tips[-2]), normal
-
-
-def _approach_candidates(tip, axis, tangent, normal, clearance, radius, at_start):
+def _approach_candidates(tip, axis, away, normal, clearance, radius, at_start):
     """``{kind: (tips (k, 3), axes (k, 3))}`` of the routes above, as the approach's
-    waypoints (top first) or, mirrored, the retract's (first after the CL first)."""
-    step = -tangent if at_start else tangent   # away from the pass along its tangent
-    lead = tip + LEAD_DISTANCE * radius * step + LEAD_LIFT * radius * normal
+    waypoints (top first) or, mirrored, the retract's (first after the CL first);
+    ``away``: the unit direction out of the pass along its tangent line at that end."""
+    lead = tip + LEAD_DISTANCE * radius * away + LEAD_LIFT * radius * normal
     routes = {"axial": [tip + clearance * axis],
               "normal": [tip + clearance * normal],
               "tangent": [lead + clearance * normal, lead]}
@@ -217,15 +209,15 @@ def plan_links(passes, verifier, clearance: float, limits, reach: float):
     ends = []
     for i, (tips, axes, normals) in enumerate(passes):
         tips, axes = np.asarray(tips, float), np.asarray(axes, float)
-        t0, d0, n0 = _end_frame(tips, np.asarray(normals[0], float), True)
-        t1, d1, n1 = _end_frame(tips, np.asarray(normals[1], float), False)
+        t0, t1 = tips[0], tips[-1]
+        n0, n1 = (np.asarray(n, float) for n in normals)
         approach = _choose(
             checker, f"approach of pass {i}",
-            _approach_candidates(t0, axes[0], d0, n0, clearance, r, True),
+            _approach_candidates(t0, axes[0], _unit(tips[0] - tips[1]), n0, clearance, r, True),
             lambda p, a, t0=t0, a0=axes[0]: (np.vstack([p, t0]), np.vstack([a, a0])))
         retract = _choose(
             checker, f"retract of pass {i}",
-            _approach_candidates(t1, axes[-1], d1, n1, clearance, r, False),
+            _approach_candidates(t1, axes[-1], _unit(tips[-1] - tips[-2]), n1, clearance, r, False),
             lambda p, a, t1=t1, a1=axes[-1]: (np.vstack([t1, p]), np.vstack([a1, a])))
         ends.append((approach, retract))
     links, moves = [], 0

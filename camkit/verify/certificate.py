@@ -794,10 +794,9 @@ def _bound_parts(motion, hseg, xseg, groups, surf: _Pool, distance: SurfaceDista
         open_count = np.bincount(grp[open_], minlength=n_g)
         over = active & ((open_count > CERT_MAX_PAIRS) | (pairs > max_pairs))
         decided[over] = False
-        stop = over
-        if stop.any():
-            np.maximum.at(last, grp[open_ & stop[grp]], delta[open_ & stop[grp]])
-            active &= ~stop
+        if over.any():
+            np.maximum.at(last, grp[open_ & over[grp]], delta[open_ & over[grp]])
+            active &= ~over
         keep = open_ & active[grp]
         ia, js, delta, ext_a, lat = ia[keep], js[keep], delta[keep], ext_a[keep], lat[keep]
         open_group = grp[keep]   # of the pairs about to be split (their bounds: delta)
