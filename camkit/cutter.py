@@ -7,6 +7,11 @@ point is the rim point ``(r, 0, 0)``.
 The paper (section 4.1.2) reduces the bottom face and the cylindrical side to "a limited
 number of circles" and checks each against the design surface; :meth:`FlatEndCutter.bottom_points`
 and :meth:`FlatEndCutter.side_points` are those circles, sampled.
+
+A :class:`Holder` sits on top of the cutter (``cutter.length`` is then the stick-out):
+a cylinder or a cone frustum from ``z = L`` to ``z = L + H``, never to touch the part;
+:meth:`FlatEndCutter.holder_points` are its circles and :meth:`FlatEndCutter.depth_inside`
+the depth of points inside the whole tool (cutter and holder).
 """
 from __future__ import annotations
 
@@ -14,7 +19,45 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FlatEndCutter"]
+__all__ = ["FlatEndCutter", "Holder", "HOLDER_AROUND", "HOLDER_LEVELS", "HOLDER_RINGS"]
+
+#: Sample circles of a holder: points around per cutter-radius of circumference (times
+#: ``2 pi``), circles up its side, and rings across its bottom annulus and top face.
+HOLDER_AROUND = 24
+HOLDER_LEVELS = 8
+HOLDER_RINGS = 3
+
+
+@dataclass(frozen=True)
+class Holder:
+    """A tool holder: a cylinder or cone frustum on top of the cutter (model units).
+
+    Attributes
+    ----------
+    radius : float
+        ``R``: radius at its bottom face (where the cutter leaves it).
+    length : float
+        ``H``: its height along the tool axis.
+    top_radius : float
+        ``R_top``: radius at its top (``== radius``: a cylinder).
+    """
+
+    radius: float
+    length: float
+    top_radius: float
+
+    def __post_init__(self):
+        if not (self.radius > 0 and self.length > 0 and self.top_radius > 0):
+            raise ValueError("holder radius, top radius and length must be positive")
+
+    @property
+    def max_radius(self) -> float:
+        return max(self.radius, self.top_radius)
+
+    @property
+    def is_cylinder(self) -> bool:
+        return self.top_radius == self.radius
+
 
 
 @dataclass(frozen=True)
@@ -27,15 +70,72 @@ class FlatEndCutter:
         ``r``, model units.
     length : float
         ``L``: flute plus shank length of the solid cylinder that may touch the part only
-        with its bottom.
+        with its bottom (with a holder: the stick-out below it).
+    holder : Holder or None
+        The holder above the cutter (``L <= z <= L + H``), at least as wide as the cutter.
     """
 
     radius: float
     length: float
+    holder: Holder | None = None
 
     def __post_init__(self):
         if not (self.radius > 0 and self.length > 0):
             raise ValueError("cutter radius and length must be positive")
+        if self.holder is not None and min(self.holder.radius, self.holder.top_radius) < self.radius:
+            raise ValueError(f"holder radius {min(self.holder.radius, self.holder.top_radius):g} "
+                             f"is narrower than the cutter radius {self.radius:g}")
+
+    @property
+    def top(self) -> float:
+        """Height of the top of the tool (cutter and holder) above the CL point."""
+        return self.length + (self.holder.length if self.holder else 0.0)
+
+    @property
+    def max_radius(self) -> float:
+        """Largest radius of the tool (cutter and holder)."""
+        return max(self.radius, self.holder.max_radius) if self.holder else self.radius
+
+    def holder_points(self):
+        """The holder as circles in the cutter frame: rings across its bottom annulus
+        (``z = L``, radii from ``r`` to ``R``), ``HOLDER_LEVELS`` circles up its side and
+        rings across its top face; ``(m, 3)`` (empty without a holder). Each circle of
+        radius ``rho`` has ``ceil(HOLDER_AROUND rho / r)`` points, the cutter side's
+        spacing."""
+        h = self.holder
+        if h is None:
+            return np.zeros((0, 3))
+        base, top = self.length, self.length + h.length
+        f = np.arange(1, HOLDER_RINGS + 1) / HOLDER_RINGS
+        circles = [(self.radius + (h.radius - self.radius) * f, np.full(HOLDER_RINGS, base))]
+        s = np.arange(1, HOLDER_LEVELS + 1) / HOLDER_LEVELS
+        circles.append((h.radius + (h.top_radius - h.radius) * s, base + h.length * s))
+        circles.append((h.top_radius * (1.0 - f[:-1]), np.full(HOLDER_RINGS - 1, top)))
+        pts = []
+        for rho, z in zip(np.concatenate([c[0] for c in circles]),
+                          np.concatenate([c[1] for c in circles]), strict=True):
+            n = max(8, int(np.ceil(HOLDER_AROUND * rho / self.radius)))
+            th = 2 * np.pi * np.arange(n) / n
+            pts.append(np.stack([rho * np.cos(th), rho * np.sin(th), np.full(n, z)], axis=1))
+        pts.append(np.array([[0.0, 0.0, top]]))
+        return np.concatenate(pts)
+
+    def depth_inside(self, local):
+        """How deep points ``local (..., 3)`` (cutter frame) lie inside the tool solid:
+        ``(...,)``, positive inside the cutter or the holder, the distance to the nearest
+        face of the part they are in (a lower bound of the distance to the boundary for
+        the frustum's slanted side, measured across the axis)."""
+        local = np.asarray(local, dtype=float)
+        rho = np.hypot(local[..., 0], local[..., 1])
+        z = local[..., 2]
+        depth = np.minimum.reduce([self.radius - rho, z, self.length - z])
+        h = self.holder
+        if h is not None:
+            s = np.clip((z - self.length) / h.length, 0.0, 1.0)
+            rz = h.radius + (h.top_radius - h.radius) * s
+            in_h = np.minimum.reduce([rz - rho, z - self.length, self.length + h.length - z])
+            depth = np.maximum(depth, in_h)
+        return depth
 
     @property
     def diameter(self) -> float:

@@ -7,7 +7,7 @@ cannot disagree. Lengths are in model units, angles in degrees.
 from __future__ import annotations
 
 __all__ = [
-    "UNITS", "SURFACE_UNITS", "UNIT_ALIASES", "CUTTER_TYPES", "STRATEGIES", "DIRECTIONS",
+    "UNITS", "SURFACE_UNITS", "UNIT_ALIASES", "CUTTER_TYPES", "HOLDER_TYPES", "STRATEGIES", "DIRECTIONS",
     "TOOL_SIDES", "ORIENTATIONS", "ON_INFEASIBLE", "END_CONDITIONS", "SURFACE_TYPES",
     "KINEMATICS", "GCODE_DIALECTS", "MACHINE_DEFAULTS", "FEEDRATE_PER_UNIT",
     "OPERATION_DEFAULTS", "OUTPUT_DEFAULTS", "DEFAULT_UNITS", "DEFAULT_OUTPUT_ROOT",
@@ -23,6 +23,8 @@ SURFACE_UNITS = ("mm", "inch", "m")
 #: Accepted spellings, normalised to one of the lists above.
 UNIT_ALIASES = {"in": "inch"}
 CUTTER_TYPES = ("flat_end",)
+#: Holder shapes (``holder.type``): a cylinder, or a cone frustum widening or narrowing upward.
+HOLDER_TYPES = ("cylinder", "cone")
 STRATEGIES = ("isoparametric",)
 #: ``v``: passes at constant ``u``, the cutter runs along ``v``; ``u`` the other way.
 DIRECTIONS = ("u", "v")

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from camkit import __version__
-from camkit.cutter import FlatEndCutter
+from camkit.cutter import FlatEndCutter, Holder
 from camkit.errors import InfeasibleError, InputError
 from camkit.geometry.surface import Surface
 from camkit.io.atomic import atomic_output_dir
@@ -43,6 +43,7 @@ from camkit.toolpath.interpolation import RationalInterpolation
 from camkit.toolpath.links import plan_links
 from camkit.toolpath.orientation import OrientationRules
 from camkit.toolpath.plan import CL_GOUGE_FRACTION, PassResult, PassSettings, plan_pass
+from camkit.verify.fixtures import load_fixtures
 from camkit.verify.motion_check import Limits, MotionCheck
 from camkit.verify.verifier import PASS_REACH, Verifier, build_verifier
 
@@ -226,13 +227,16 @@ def run_context(config: PipelineConfig, progress: bool = False,
         raise InputError(f"surface units '{surface.units}' differ from the pipeline's "
                          f"'{config.units}'", source=str(config.source), key="units")
     _check_passes(config, surface)
-    cutter = FlatEndCutter(config.cutter.radius, config.cutter.length)
+    hs = config.holder
+    holder = None if hs is None else Holder(hs.radius, hs.length, hs.top_radius)
+    cutter = FlatEndCutter(config.cutter.radius, config.cutter.length, holder)
+    fixtures = load_fixtures(config.fixtures, source=str(config.source))
     apt_tol = APT_FRACTION * op.gouge_tolerance
     limits = Limits(deviation=op.tolerance - apt_tol, gouge=op.gouge_tolerance - apt_tol)
     stages.add("load", t)
     t = time.perf_counter()
     _say(progress, "tessellating the surface and building the collision scene")
-    verifier = build_verifier(surface, cutter, limits, op.tool_side)
+    verifier = build_verifier(surface, cutter, limits, op.tool_side, fixtures)
     stages.add("scene", t)
     settings = PassSettings(op.cc_tolerance, OrientationRules.from_operation(op),
                             op.max_iterations, op.samples_per_segment,
@@ -273,7 +277,8 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False):
         raise InfeasibleError(
             f"pass {op.direction}={float(at):g}: the GOTO poly-line a machine follows breaks "
             f"the tolerances (gouge {apt_check.max_gouge:.3g}, collision "
-            f"{apt_check.max_collision:.3g}, deviation {apt_check.max_deviation:.3g}{unreached}) "
+            f"{apt_check.max_collision:.3g}, fixture contact {apt_check.max_fixture:.3g}, "
+            f"deviation {apt_check.max_deviation:.3g}{unreached}) "
             f"although the motion's own checks passed; lower gouge_tolerance or report this case")
     mp = None
     if ctx.config.output.gcode is not None:
@@ -501,6 +506,7 @@ def _pass_summary(o: PassOutcome):
         "n_modifications": r.n_modifications, "max_gouge": c.max_gouge,
         "max_deviation": c.max_deviation, "collisions": c.collisions,
         "max_collision_depth": c.max_collision,
+        "max_fixture_contact": c.max_fixture,
         "lead_deg": [float(cls.lead.min()), float(cls.lead.max())],
         "tilt_deg": [float(cls.tilt.min()), float(cls.tilt.max())],
         "samples_checked": int(len(c.x)),
@@ -528,6 +534,9 @@ def summarise(config: PipelineConfig, outcomes, skipped, stages: _Stages, links:
         "tolerances": {"tolerance": op.tolerance, "gouge_tolerance": op.gouge_tolerance,
                        "apt_share": APT_FRACTION * op.gouge_tolerance,
                        "cc_tolerance": op.cc_tolerance},
+        "tool": {"radius": config.cutter.radius, "length": config.cutter.length,
+                 "holder": None if config.holder is None else dict(config.holder.__dict__),
+                 "fixtures": [p.name for p in config.fixtures]},
         "passes": [_pass_summary(o) for o in outcomes],
         "skipped": list(skipped),
         "links": links,

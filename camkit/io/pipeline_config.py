@@ -10,7 +10,11 @@ Keys (``*`` = required)::
     name            str, default: the pipeline file's stem
     units           mm | inch (alias in), default mm
     surface*        path relative to the pipeline file, optionally file.json#patch
-    cutter:         type flat_end; radius* > 0; length* > 0
+    cutter:         type flat_end; radius* > 0; length* > 0 (with a holder: the stick-out)
+    holder:         type cylinder|cone; radius* >= the cutter radius; length* > 0;
+                    top_radius* (cone only) >= the cutter radius
+    fixtures:       list of closed triangle meshes (STL, OBJ, PLY; relative to the
+                    pipeline file) in part coordinates that the tool must never touch
     operation:      strategy isoparametric; direction u|v; passes* (list or one number);
                     cc_tolerance, tolerance, gouge_tolerance (> 0, gouge <= tolerance);
                     lead [0, 90), tilt (-90, 90), max_lead [lead, 90),
@@ -61,6 +65,7 @@ from camkit.options import (
     END_CONDITIONS,
     FEEDRATE_PER_UNIT,
     GCODE_DIALECTS,
+    HOLDER_TYPES,
     KINEMATICS,
     ON_INFEASIBLE,
     OPERATION_DEFAULTS,
@@ -74,7 +79,7 @@ from camkit.options import (
     VERIFICATIONS,
 )
 
-__all__ = ["CutterSpec", "OperationSpec", "OutputSpec", "PipelineConfig",
+__all__ = ["CutterSpec", "HolderSpec", "OperationSpec", "OutputSpec", "PipelineConfig",
            "load_pipeline", "pipeline_from_dict", "MAX_PIPELINE_BYTES",
            "TOP_KEYS", "CUTTER_KEYS", "OPERATION_KEYS", "OUTPUT_KEYS", "UNITS"]
 
@@ -90,8 +95,10 @@ MAX_WORKERS = 1024
 MAX_PASSES = 100_000
 
 
-TOP_KEYS = ("name", "units", "surface", "cutter", "operation", "output", "machine")
+TOP_KEYS = ("name", "units", "surface", "cutter", "holder", "fixtures", "operation", "output",
+            "machine")
 CUTTER_KEYS = ("type", "radius", "length")
+HOLDER_KEYS = ("type", "radius", "top_radius", "length")
 OPERATION_KEYS = ("strategy", "direction", "passes", "cc_tolerance", "tolerance",
                   "gouge_tolerance", "lead", "tilt", "max_lead", "max_tilt", "lead_step",
                   "tilt_step", "tool_side", "orientation", "max_iterations",
@@ -115,6 +122,17 @@ class CutterSpec:
     @property
     def diameter(self) -> float:
         return 2.0 * self.radius
+
+
+@dataclass(frozen=True, kw_only=True)
+class HolderSpec:
+    """Tool holder on top of the cutter (model units): ``top_radius == radius`` for a
+    cylinder."""
+
+    type: str
+    radius: float
+    top_radius: float
+    length: float
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -179,6 +197,9 @@ class PipelineConfig:
     source: Path
     units: str = DEFAULT_UNITS
     machine: Machine | None = None
+    holder: HolderSpec | None = None
+    #: absolute paths of the fixture meshes (loaded and checked closed by the pipeline)
+    fixtures: tuple[Path, ...] = ()
 
 
 def _defaults(cls) -> dict:
@@ -205,6 +226,51 @@ def _cutter(ctx: Ctx, data) -> CutterSpec:
         type=ctx.choice(d, sec, "type", _CUT["type"], CUTTER_TYPES),
         radius=ctx.number(d, sec, "radius", required=True, low=0.0, low_open=True),
         length=ctx.number(d, sec, "length", required=True, low=0.0, low_open=True))
+
+
+def _holder(ctx: Ctx, data, cutter: CutterSpec) -> HolderSpec | None:
+    sec = "holder"
+    if data is None:
+        return None
+    d = ctx.mapping(data, sec, HOLDER_KEYS)
+    kind = ctx.choice(d, sec, "type", "cylinder", HOLDER_TYPES)
+    radius = ctx.number(d, sec, "radius", required=True, low=0.0, low_open=True)
+    length = ctx.number(d, sec, "length", required=True, low=0.0, low_open=True)
+    if kind == "cone":
+        top = ctx.number(d, sec, "top_radius", required=True, low=0.0, low_open=True)
+    elif "top_radius" in d:
+        raise ctx.error("holder.top_radius", "is for type: cone; a cylinder has one radius")
+    else:
+        top = radius
+    for key, value in (("radius", radius), ("top_radius", top)):
+        if value < cutter.radius:
+            raise ctx.error(f"holder.{key}", f"{value:g} is narrower than the cutter radius "
+                                             f"{cutter.radius:g} (the holder sits on top of "
+                                             f"the cutter, which comes out of it)")
+    return HolderSpec(type=kind, radius=radius, top_radius=top, length=length)
+
+
+def _fixtures(ctx: Ctx, data, base_dir: Path) -> tuple[Path, ...]:
+    key = "fixtures"
+    if data is None:
+        return ()
+    items = data if isinstance(data, list) else [data]
+    out = []
+    for i, item in enumerate(items):
+        k = f"{key}[{i}]" if isinstance(data, list) else key
+        if not isinstance(item, str) or not item.strip():
+            raise ctx.error(k, f"expected a mesh file name, got {describe(item)}")
+        path = Path(_normpath(Path(item) if Path(item).is_absolute() else base_dir / item))
+        if not path.is_file():
+            raise ctx.error(k, f"fixture mesh not found: {path}")
+        from camkit.verify.fixtures import read_fixture_mesh  # trimesh: only with fixtures
+
+        try:  # read here too, so that a bad mesh is an error of this file and line
+            read_fixture_mesh(path)
+        except ValueError as e:
+            raise ctx.error(k, str(e)) from e
+        out.append(path)
+    return tuple(out)
 
 
 def _passes(ctx: Ctx, d: dict) -> tuple[float, ...]:
@@ -375,6 +441,8 @@ def _build(data, ctx: Ctx, base_dir: Path, out_dir, stem: str,
     units = ctx.choice(d, "", "units", _TOP["units"], UNITS, UNIT_ALIASES)
     surface, patch = _surface(ctx, d, base_dir)
     cutter = _cutter(ctx, d.get("cutter"))
+    holder = _holder(ctx, d.get("holder"), cutter)
+    fixtures = _fixtures(ctx, d.get("fixtures"), base_dir)
     operation = _operation(ctx, d.get("operation"))
     output = _output(ctx, d.get("output"), name, base_dir, out_dir, units)
     if operation.stepover is not None and operation.stepover >= cutter.radius:
@@ -395,7 +463,7 @@ def _build(data, ctx: Ctx, base_dir: Path, out_dir, stem: str,
                                    f"(add output.gcode: one of {', '.join(GCODE_DIALECTS)})")
     return PipelineConfig(name=name, surface=surface, patch=patch, cutter=cutter,
                           operation=operation, output=output, source=source,
-                          units=units, machine=machine)
+                          units=units, machine=machine, holder=holder, fixtures=fixtures)
 
 
 # ----------------------------------------------------------------------------------------

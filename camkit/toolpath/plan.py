@@ -173,12 +173,16 @@ def _check_regular(curve):
 def _infeasible(curve, w, ori: Orientation, idx, rules: OrientationRules):
     uv = curve.uv(w[idx])
     pt = curve.points(w[idx])
-    what = "gouges" if ori.gouge[idx] > ori.collision[idx] else "collides"
+    if np.isinf(ori.collision[idx]):  # Verifier.check_postures: a fixture is touched
+        what = "touches a fixture"
+    else:
+        what = ("gouges" if ori.gouge[idx] > ori.collision[idx] else "collides") + \
+            f" by {max(ori.gouge[idx], ori.collision[idx]):.4g}"
     return InfeasibleError(
         f"pass {curve.direction}={curve.at:g}: no gouge-free, collision-free posture at CC "
         f"(u, v)=({uv[0]:.6g}, {uv[1]:.6g}), point ({pt[0]:.6g}, {pt[1]:.6g}, {pt[2]:.6g}) "
         f"within max_lead={rules.max_lead:g} and max_tilt={rules.max_tilt:g} deg: the default "
-        f"posture {what} by {max(ori.gouge[idx], ori.collision[idx]):.4g}")
+        f"posture {what}")
 
 
 def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
@@ -329,6 +333,9 @@ def _smooth(curve, cls: PassCLs, verifier: Verifier, accept) -> PassCLs:
 def _worst(curve, check):
     """One line on the worst remaining problem of a check."""
     c, lim = check.checks, check.limits
+    if (c.fixture > 0.0).any():
+        k = int(np.argmax(c.fixture))
+        return f"the tool touches a fixture ({c.fixture[k]:.3g} deep) at motion parameter {check.x[k]:.4g}"
     if check.pose_fails.any():
         k = int(np.argmax(np.maximum(c.gouge, c.collision)))
         kind, depth = (("gouge", c.gouge[k]) if c.gouge[k] >= c.collision[k]
@@ -359,7 +366,8 @@ def _supplementary(curve, interpolation: Interpolation, path, check: MotionCheck
     if pf.size:
         cc, seed = interpolation.contacts(path, check.x[pf], cls, radius)
         cand_w.append(curve.closest_parameter(cc, seed))
-        cand_bad.append(np.maximum(c.gouge[pf], c.collision[pf]) / lim.gouge)
+        bad = np.maximum(c.gouge[pf], c.collision[pf]) / lim.gouge
+        cand_bad.append(np.where(c.fixture[pf] > 0.0, np.inf, bad))
     ff = np.flatnonzero(check.fit_fails)
     if ff.size:
         cand_w.append(check.fit_w[ff])

@@ -268,15 +268,24 @@ def cutter_parts(cutter: FlatEndCutter, z_split: float):
     -------
     bottom, top : (k, 2, 3, 4) ndarray
         Homogeneous nets, first index the radius / height line, second the arc: ``bottom``
-        the face and the side up to ``z_split``, ``top`` the side above it and the top face.
+        the face and the side up to ``z_split``, ``top`` the side above it and the top face
+        (with a holder: its bottom annulus, its side and its top face instead of the
+        cutter's top face; the boundary of the whole tool).
     """
     r, length = cutter.radius, cutter.length
     rim, low, high = _arc_nets(r, 0.0), _arc_nets(r, z_split), _arc_nets(r, length)
     face = np.stack([_centre_nets(0.0), rim], axis=1)
     band = np.stack([rim, low], axis=1)
     side = np.stack([low, high], axis=1)
-    lid = np.stack([_centre_nets(length), high], axis=1)
-    return np.concatenate([face, band]), np.concatenate([side, lid])
+    h = cutter.holder
+    if h is None:
+        lid = np.stack([_centre_nets(length), high], axis=1)
+        return np.concatenate([face, band]), np.concatenate([side, lid])
+    base, top = _arc_nets(h.radius, length), _arc_nets(h.top_radius, length + h.length)
+    annulus = np.stack([high, base], axis=1)
+    wall = np.stack([base, top], axis=1)
+    lid = np.stack([_centre_nets(length + h.length), top], axis=1)
+    return np.concatenate([face, band]), np.concatenate([side, annulus, wall, lid])
 
 
 # ---------------------------------------------------------------------------- motion pieces
@@ -872,7 +881,7 @@ def certify_motion(motion: RationalMotion, surface: Surface, cutter: FlatEndCutt
     hseg, xseg = _positive_segments(motion)
     tips, _ = motion.tip_axis(motion.knots)
     scale = max(float(np.abs(surface.control_points).max()), float(np.abs(tips).max()),
-                cutter.length + cutter.radius)
+                cutter.top + cutter.max_radius)
     margin = FP_MARGIN_ULPS * np.finfo(float).eps * scale
     roots = _surface_pool(surface, side)
     parts = cutter_parts(cutter, z_split)

@@ -6,8 +6,9 @@ sample point's signed distance to the designed NURBS surface gives
 
 * ``gouge``: the deepest point of the bottom face below the surface (types I and II of
   the swept bottom: the face and its boundary circle), ``max(0, -min sd)``;
-* ``collision``: the deepest point of the cylindrical side inside the material, or of the
-  surface's boundary curves inside the cutter (where the side passes an open edge).
+* ``collision``: the deepest point of the cylindrical side (and of the holder, when the
+  cutter has one) inside the material, or of the surface's boundary curves inside the
+  tool (where the side passes an open edge).
 
 Distances are measured along the surface normal; a point beyond the patch edge does not
 count (it cannot cut the designed surface).
@@ -36,6 +37,9 @@ SIDE_AROUND = 24
 SIDE_LEVELS = 8
 
 
+_FIELDS = ("gouge", "gouge_uv", "collision", "collision_uv", "fixture")
+
+
 @dataclass(frozen=True, eq=False)
 class PoseChecks:
     """What the exact checks measured at ``n`` poses (lengths in model units).
@@ -47,23 +51,29 @@ class PoseChecks:
     gouge_uv : (n, 2) ndarray
         Surface parameters at the deepest bottom-face point.
     collision : (n,) ndarray
-        Depth of the deepest side point inside the material (>= 0).
+        Depth of the deepest side (or holder) point inside the material (>= 0).
     collision_uv : (n, 2) ndarray
+    fixture : (n,) ndarray
+        How deep the tool reaches into a fixture (:mod:`camkit.verify.fixtures`; any
+        contact > 0 fails). Default: no fixtures, zeros.
     """
 
     gouge: np.ndarray
     gouge_uv: np.ndarray
     collision: np.ndarray
     collision_uv: np.ndarray
+    fixture: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.fixture is None:
+            object.__setattr__(self, "fixture", np.zeros(len(self.gouge)))
 
     @staticmethod
     def concatenate(parts):
-        return PoseChecks(*(np.concatenate([getattr(p, f) for p in parts]) for f in
-                            ("gouge", "gouge_uv", "collision", "collision_uv")))
+        return PoseChecks(*(np.concatenate([getattr(p, f) for p in parts]) for f in _FIELDS))
 
     def take(self, index):
-        return PoseChecks(self.gouge[index], self.gouge_uv[index], self.collision[index],
-                          self.collision_uv[index])
+        return PoseChecks(*(getattr(self, f)[index] for f in _FIELDS))
 
     @staticmethod
     def zeros(n):
@@ -72,11 +82,15 @@ class PoseChecks:
 
     def put(self, index, other: PoseChecks) -> PoseChecks:
         """A copy with the poses at ``index`` (mask or indices) replaced by ``other``'s."""
-        out = PoseChecks(*(getattr(self, f).copy() for f in
-                           ("gouge", "gouge_uv", "collision", "collision_uv")))
-        for f in ("gouge", "gouge_uv", "collision", "collision_uv"):
+        out = PoseChecks(*(getattr(self, f).copy() for f in _FIELDS))
+        for f in _FIELDS:
             getattr(out, f)[index] = getattr(other, f)
         return out
+
+    def with_fixture(self, depth) -> PoseChecks:
+        """The same checks with the fixture depths ``depth (n,)``."""
+        return PoseChecks(self.gouge, self.gouge_uv, self.collision, self.collision_uv,
+                          np.asarray(depth, float))
 
 
 @dataclass(frozen=True, eq=False)
@@ -130,7 +144,7 @@ class InterferenceChecker:
         collision_uv = np.full((n, 2), np.nan)
         mask = np.ones(n, bool) if side_mask is None else np.asarray(side_mask, bool)
         if mask.any():
-            side = c.side_points(SIDE_AROUND, SIDE_LEVELS)
+            side = np.concatenate([c.side_points(SIDE_AROUND, SIDE_LEVELS), c.holder_points()])
             sd_s, uv_s = self._distances(m[mask], side)
             k = np.argmin(sd_s, axis=1)
             r = np.arange(len(k))
@@ -141,7 +155,8 @@ class InterferenceChecker:
         return PoseChecks(gouge, gouge_uv, collision, collision_uv)
 
     def _edge_intrusion(self, matrices):
-        """Depth of the surface's boundary curves inside the cutter solid, per pose ``(n,)``.
+        """Depth of the surface's boundary curves inside the tool solid (cutter and
+        holder, :meth:`FlatEndCutter.depth_inside`), per pose ``(n,)``.
 
         A boundary point inside the cylinder is at ``min(r - rho, z, L - z)`` from its
         surface; at an open edge the signed distance of cutter points cannot see it.
@@ -151,9 +166,7 @@ class InterferenceChecker:
         out = np.zeros(len(matrices))
         for k in range(len(matrices)):  # per pose: (n_boundary, 3) at a time keeps memory flat
             local = (b - matrices[k, :3, 3]) @ matrices[k, :3, :3]
-            rho = np.hypot(local[:, 0], local[:, 1])
-            depth = np.minimum.reduce([c.radius - rho, local[:, 2], c.length - local[:, 2]])
-            out[k] = max(0.0, float(depth.max()))
+            out[k] = max(0.0, float(c.depth_inside(local).max()))
         return out
 
     def _distances(self, matrices, local):

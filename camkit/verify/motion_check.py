@@ -86,8 +86,7 @@ class MotionCheck:
 
     @property
     def pose_fails(self):
-        c = self.checks
-        return (c.gouge > self.limits.gouge) | (c.collision > self.limits.gouge)
+        return _pose_fails(self.checks, self.limits)
 
     @property
     def fit_fails(self):
@@ -113,6 +112,11 @@ class MotionCheck:
     @property
     def max_collision(self) -> float:
         return float(self.checks.collision.max(initial=0.0))
+
+    @property
+    def max_fixture(self) -> float:
+        """Deepest contact of the tool with a fixture (0: none touched)."""
+        return float(self.checks.fixture.max(initial=0.0))
 
     @property
     def collisions(self) -> int:
@@ -145,30 +149,42 @@ def check_poses(verifier: Verifier, pose_at, x, limits: Limits, prove_clear: boo
     hull_flags : int
     """
     checker, scene, cutter = verifier.checker, verifier.scene, verifier.cutter
+    fixtures = verifier.fixtures
     x = np.asarray(x, dtype=float)
     mats = pose_at(x)
     z0 = checker.side_z_min
-    shank = scene.swept_shank_hits(mats[:-1], mats[1:], cutter.radius, z0, cutter.length)
-    bottom = scene.swept_bottom_gouges(mats[:-1], mats[1:], cutter.radius)
-    hull_flags = int(np.count_nonzero(shank | bottom))
+
+    def swept(ma, mb):
+        """FCL flags of the segments: (part shank or holder, part bottom, fixture)."""
+        s = scene.swept_shank_hits(ma, mb, cutter.radius, z0, cutter.length, cutter.holder)
+        g = scene.swept_bottom_gouges(ma, mb, cutter.radius)
+        f = (fixtures.swept_hits(ma, mb, cutter) if fixtures is not None
+             else np.zeros(len(ma), bool))
+        return s, g, f
+
+    shank, bottom, fix = swept(mats[:-1], mats[1:])
+    hull_flags = int(np.count_nonzero(shank | bottom | fix))
     side = np.zeros(len(x), bool)
     side[:-1] |= shank
     side[1:] |= shank
 
     def exact(m, side_mask):
         if not prove_clear:
-            return checker.check(m, side_mask=side_mask)
-        clear = verifier.clear_of_part(m)
-        out = PoseChecks.zeros(len(m))
-        if not clear.all():
-            out = out.put(~clear, checker.check(m[~clear], side_mask=side_mask[~clear]))
+            out = checker.check(m, side_mask=side_mask)
+        else:
+            clear = verifier.clear_of_part(m)
+            out = PoseChecks.zeros(len(m))
+            if not clear.all():
+                out = out.put(~clear, checker.check(m[~clear], side_mask=side_mask[~clear]))
+        if fixtures is not None:
+            out = out.with_fixture(fixtures.depth(m, cutter)[0])
         return out
 
     res = exact(mats, side)
     xs, parts = [x], [res]
     fail = _pose_fails(res, limits)
-    flagged = np.flatnonzero((shank | bottom) & ~fail[:-1] & ~fail[1:])
-    lo, hi, sh = x[flagged], x[flagged + 1], shank[flagged]
+    flagged = np.flatnonzero((shank | bottom | fix) & ~fail[:-1] & ~fail[1:])
+    lo, hi, sh, fx = x[flagged], x[flagged + 1], shank[flagged], fix[flagged]
     for _ in range(REFINE_DEPTH):
         if lo.size == 0:
             break
@@ -181,22 +197,27 @@ def check_poses(verifier: Verifier, pose_at, x, limits: Limits, prove_clear: boo
         # the halves that FCL still flags, with passing ends, go one level deeper
         nxt = []
         for a, b, ma, mb in ((lo, mid, m_lo, m_mid), (mid, hi, m_mid, m_hi)):
-            s = scene.swept_shank_hits(ma, mb, cutter.radius, z0, cutter.length)
-            g = scene.swept_bottom_gouges(ma, mb, cutter.radius)
-            keep = (s | g) & ok_mid
-            nxt.append((a[keep], b[keep], s[keep]))
-        lo, hi, sh = (np.concatenate(parts_) for parts_ in zip(*nxt, strict=True))
+            s, g, f = swept(ma, mb)
+            keep = (s | g | f) & ok_mid
+            nxt.append((a[keep], b[keep], s[keep], f[keep]))
+        lo, hi, sh, fx = (np.concatenate(parts_) for parts_ in zip(*nxt, strict=True))
     if lo.size:  # FCL still flags: the scene's surface points decide (rib, bulge)
         for xk, shk in ((lo, sh), (0.5 * (lo + hi), sh), (hi, sh)):
             xs.append(xk)
-            parts.append(PoseChecks(*scene.intrusion(pose_at(xk), cutter.radius, cutter.length, shk)))
+            parts.append(PoseChecks(*scene.intrusion(pose_at(xk), cutter.radius, cutter.length, shk,
+                                                      cutter.holder)))
+        if fx.any():  # a fixture still flagged between clear samples counts as touched
+            d, _ = fixtures.swept_depth(pose_at(lo[fx]), pose_at(hi[fx]), cutter)
+            xs.append(0.5 * (lo[fx] + hi[fx]))
+            parts.append(PoseChecks.zeros(int(fx.sum())).with_fixture(d))
     allx = np.concatenate(xs)
     order = np.argsort(allx, kind="stable")
     return allx[order], PoseChecks.concatenate(parts).take(order), hull_flags
 
 
 def _pose_fails(res: PoseChecks, limits: Limits):
-    return (res.gouge > limits.gouge) | (res.collision > limits.gouge)
+    """Gouge or collision beyond the limit, or any contact with a fixture."""
+    return (res.gouge > limits.gouge) | (res.collision > limits.gouge) | (res.fixture > 0.0)
 
 
 def sample_parameters(knots, samples_per_segment):

@@ -36,6 +36,7 @@ import fcl
 import numpy as np
 from scipy.spatial import cKDTree
 
+from camkit.cutter import FlatEndCutter
 from camkit.geometry.nearest import point_tree
 
 __all__ = ["CollisionScene", "HULL_CIRCLE_POINTS"]
@@ -105,6 +106,14 @@ def _circle(radius, z, n=HULL_CIRCLE_POINTS):
     th = 2 * np.pi * (np.arange(n) + 0.5) / n
     rr = radius / np.cos(np.pi / n)
     return np.stack([rr * np.cos(th), rr * np.sin(th), np.full(n, z)], axis=1)
+
+
+def _holder_polygons(holder, base, n, grow=0.0):
+    """Circumscribed ``n``-gons of a holder's end circles (``z = base`` and
+    ``base + H``), grown by ``grow`` on every side: ``(2 n, 3)``; their hull contains the
+    holder (a cylinder or frustum is the hull of its end circles)."""
+    return np.concatenate([_circle(holder.radius + grow, base - grow, n),
+                           _circle(holder.top_radius + grow, base + holder.length + grow, n)])
 
 
 def _bottom_pieces(radius):
@@ -385,27 +394,38 @@ class CollisionScene:
                          for j in range(BOTTOM_PIECES))
         return out
 
-    def swept_shank_hits(self, start, end, radius, z_min, length):
-        """Swept shank segments (``z_min <= z <= length``) meeting the clearance mesh: ``(k,)``."""
+    def swept_shank_hits(self, start, end, radius, z_min, length, holder=None):
+        """Swept shank segments (``z_min <= z <= length``), and the holder's above it,
+        meeting the clearance mesh: ``(k,)``. The shank and the holder are hulled apart
+        (their union is not convex)."""
         local = np.concatenate([_circle(radius, z_min, SHANK_CIRCLE_POINTS),
                                 _circle(radius, length, SHANK_CIRCLE_POINTS)])
-        return self._swept(start, end, local, self._clear_bvh())
+        hits = self._swept(start, end, local, self._clear_bvh())
+        if holder is not None:
+            todo = np.flatnonzero(~hits)
+            hits[todo] = self._swept(start[todo], end[todo],
+                                     _holder_polygons(holder, length, SHANK_CIRCLE_POINTS),
+                                     self._clear_bvh())
+        return hits
 
-    def intrusion(self, matrices, radius, length, shank):
+    def intrusion(self, matrices, radius, length, shank, holder=None):
         """How deep the surface's points lie inside the cutter solid, per pose.
 
         The narrow phase of last resort where FCL keeps flagging a swept segment whose
         sampled exact checks pass: a feature narrower than the spacing of the cutter's
         sample circles (a rib, a bulge) still has tessellation vertices inside the
         cutter. A vertex inside is ``min(z, r - rho, L - z)`` deep; it counts toward the
-        gouge when its nearest cutter face is the bottom, else toward the collision.
+        gouge when its nearest cutter face is the bottom, else toward the collision (as
+        does a vertex inside the holder, :meth:`FlatEndCutter.depth_inside`).
 
         Parameters
         ----------
         matrices : (n, 4, 4) ndarray
         radius, length : float
         shank : (n,) bool ndarray
-            Test the whole cylinder (else only the slab ``z <= radius`` at the bottom).
+            Test the whole cylinder and the holder (else only the slab ``z <= radius`` at
+            the bottom).
+        holder : Holder, optional
 
         Returns
         -------
@@ -418,32 +438,35 @@ class CollisionScene:
         collision = np.zeros(len(m))
         guv = np.full((len(m), 2), np.nan)
         cuv = np.full((len(m), 2), np.nan)
+        tool = FlatEndCutter(radius, length, holder)
         for k in range(len(m)):  # per pose: a kd-tree ball, then the points near it
-            top = length if shank[k] else min(radius, length)
+            top, wide = (tool.top, tool.max_radius) if shank[k] else (min(radius, length), radius)
             centre = m[k, :3, 3] + 0.5 * top * m[k, :3, 2]
-            idx = self._point_tree().query_ball_point(centre, float(np.hypot(radius, 0.5 * top)))
+            idx = self._point_tree().query_ball_point(centre, float(np.hypot(wide, 0.5 * top)))
             if not idx:
                 continue
             local = (self.surface_points[idx] - m[k, :3, 3]) @ m[k, :3, :3]
-            rho = np.hypot(local[:, 0], local[:, 1])
-            z = local[:, 2]
-            inside = (rho < radius) & (z > 0) & (z < top)
+            depth = tool.depth_inside(local)
+            inside = (depth > 0) & (local[:, 2] < top)
             if not inside.any():
                 continue
-            z, rho, uv = z[inside], rho[inside], self.surface_uv[np.asarray(idx)[inside]]
-            depth = np.minimum.reduce([z, radius - rho, length - z])
-            bottom = z <= radius - rho
+            local, depth = local[inside], depth[inside]
+            uv = self.surface_uv[np.asarray(idx)[inside]]
+            rho, z = np.hypot(local[:, 0], local[:, 1]), local[:, 2]
+            bottom = (z <= radius - rho) & (z < length)
             for mask, out, out_uv in ((bottom, gouge, guv), (~bottom, collision, cuv)):
                 if mask.any():
                     j = np.argmax(np.where(mask, depth, -np.inf))
                     out[k], out_uv[k] = depth[j], uv[j]
         return gouge, guv, collision, cuv
 
-    def shank_hits(self, matrices, radius, z_min, length):
-        """Per pose: does the shank cylinder ``z_min <= z <= length`` meet the clearance mesh?
+    def shank_hits(self, matrices, radius, z_min, length, holder=None, grow=0.0):
+        """Per pose: does the shank cylinder ``z_min <= z <= length`` (or the holder above
+        it) meet the clearance mesh? ``grow`` widens the holder on every side.
 
         ``fcl.Cylinder`` is centred on its origin along local ``z``, so it is placed at
-        ``tip + (z_min + length) / 2 * axis``.
+        ``tip + (z_min + length) / 2 * axis``; the holder is the hull of circumscribed
+        polygons of its end circles (``fcl.Convex``, a little larger than it).
         """
         m = np.asarray(matrices, dtype=float).reshape(-1, 4, 4)
         cyl = fcl.Cylinder(radius, length - z_min)
@@ -453,4 +476,10 @@ class CollisionScene:
         for k in range(len(m)):  # one FCL query per pose: fcl has no batched API
             obj = fcl.CollisionObject(cyl, fcl.Transform(m[k, :3, :3], centre[k]))
             out[k] = fcl.collide(obj, clear, _REQUEST, fcl.CollisionResult()) > 0
+        if holder is not None:
+            poly = _holder_polygons(holder, length, HULL_CIRCLE_POINTS, grow)
+            todo = np.flatnonzero(~out)
+            world = self._world(m[todo], poly)
+            for i, k in enumerate(todo):
+                out[k] = self._hull_hits(world[i], clear)
         return out

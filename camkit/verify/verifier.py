@@ -33,6 +33,7 @@ from camkit.options import OPERATION_DEFAULTS
 from camkit.toolpath.frames import PassCurve, cutter_poses, local_frames, tool_side_sign
 from camkit.verify import motion_check as mc
 from camkit.verify.distance import SurfaceDistance
+from camkit.verify.fixtures import Fixtures
 from camkit.verify.interference import InterferenceChecker, PoseChecks
 from camkit.verify.motion_check import Limits, MotionCheck
 from camkit.verify.scene import CLEARANCE_MESH_FRACTION, CollisionScene
@@ -74,6 +75,8 @@ class Verifier:
         The exact narrow phase.
     scene : CollisionScene
         The FCL broad phase (the whole surface, or a pass's band of it).
+    fixtures : Fixtures or None
+        Closed meshes the whole tool must never touch (:mod:`camkit.verify.fixtures`).
     """
 
     surface: Surface
@@ -82,6 +85,7 @@ class Verifier:
     limits: Limits
     checker: InterferenceChecker
     scene: CollisionScene
+    fixtures: Fixtures | None = None
 
     # ------------------------------------------------------------------ derived contexts
     def near(self, points, reach) -> Verifier:
@@ -117,7 +121,7 @@ class Verifier:
         m = np.asarray(matrices, dtype=float).reshape(-1, 4, 4)
         c = self.cutter
         grow = CLEAR_MARGIN * CLEARANCE_MESH_FRACTION * c.radius
-        clear = ~self.scene.shank_hits(m, c.radius + grow, -grow, c.length + grow)
+        clear = ~self.scene.shank_hits(m, c.radius + grow, -grow, c.length + grow, c.holder, grow)
         if clear.any():
             sd, _ = self.checker.distance(m[clear, :3, 3])
             clear[clear] = np.isfinite(sd) & (sd > 0.0)
@@ -127,8 +131,12 @@ class Verifier:
         """Exact gouge and collision at poses ``(n, 4, 4)``, the side measured where the
         FCL clearance mesh touches the shank."""
         c = self.cutter
-        side = self.scene.shank_hits(matrices, c.radius, self.checker.side_z_min, c.length)
-        return self.checker.check(matrices, side_mask=side)
+        side = self.scene.shank_hits(matrices, c.radius, self.checker.side_z_min, c.length,
+                                     c.holder)
+        out = self.checker.check(matrices, side_mask=side)
+        if self.fixtures is not None:
+            out = out.with_fixture(self.fixtures.depth(matrices, c)[0])
+        return out
 
     def check_postures(self, curve: PassCurve, w, lead, tilt):
         """Poses (Eq. 10) and exact gouge / collision depths of postures at CC points ``C(w)``.
@@ -145,12 +153,13 @@ class Verifier:
         poses : (m, 8) ndarray
             Unit dual quaternions.
         gouge, collision : (m,) ndarray
-            Depths in model units (0 where clear).
+            Depths in model units (0 where clear); ``collision`` is ``inf`` where the tool
+            touches a fixture (never admissible).
         """
         origin, rot = local_frames(curve, np.atleast_1d(np.asarray(w, dtype=float)))
         poses = cutter_poses(origin, rot, lead, tilt, self.cutter.radius)
         res = self.check_matrices(dqm.dq_to_matrix(poses))
-        return poses, res.gouge, res.collision
+        return poses, res.gouge, np.where(res.fixture > 0.0, np.inf, res.collision)
 
     def check_poses(self, pose_at, x, limits: Limits | None = None, prove_clear: bool = False):
         """Gouge and collision along a path, refined where FCL flags
@@ -241,7 +250,8 @@ def pass_points(curve: PassCurve, spacing: float) -> np.ndarray:
 
 
 def build_verifier(surface: Surface, cutter: FlatEndCutter, limits: Limits,
-                   tool_side: str = OPERATION_DEFAULTS["tool_side"]) -> Verifier:
+                   tool_side: str = OPERATION_DEFAULTS["tool_side"],
+                   fixtures: Fixtures | None = None) -> Verifier:
     """The verifier of a surface, a cutter and limits: the FCL clearance scene of the
     whole surface and the exact checker with rim samples fine enough for ``limits.gouge``.
     The fine gouge mesh is tessellated per band (:meth:`Verifier.near`,
@@ -254,6 +264,8 @@ def build_verifier(surface: Surface, cutter: FlatEndCutter, limits: Limits,
     limits : Limits
     tool_side : str
         One of :data:`camkit.options.TOOL_SIDES`.
+    fixtures : Fixtures, optional
+        Meshes the tool (cutter and holder, ``cutter.holder``) must never touch.
 
     Returns
     -------
@@ -263,4 +275,4 @@ def build_verifier(surface: Surface, cutter: FlatEndCutter, limits: Limits,
     scene = CollisionScene.build(surface, side, limits.gouge, cutter.radius, fine=False)
     checker = InterferenceChecker(SurfaceDistance(surface, side), cutter,
                                   InterferenceChecker.rim_points_for(cutter.radius, limits.gouge))
-    return Verifier(surface, side, cutter, limits, checker, scene)
+    return Verifier(surface, side, cutter, limits, checker, scene, fixtures)
