@@ -13,6 +13,7 @@ both tolerances by the triangle inequality.
 """
 from __future__ import annotations
 
+import difflib
 import json
 import os
 import sys
@@ -30,7 +31,7 @@ from camkit.geometry.surface import Surface
 from camkit.io.atomic import atomic_output_dir
 from camkit.io.motion_file import CutterLocation, PassRecord, write_motion
 from camkit.io.pipeline_config import PipelineConfig, load_pipeline, pipeline_from_dict
-from camkit.io.surface_file import load_surface
+from camkit.io.surface_file import load_model, load_surface
 from camkit.machine.post import check_rapids, machine_summary, program_passes
 from camkit.machine.program import MODELS, MachinePass, machine_pass
 from camkit.motion.linear import machine_samples
@@ -38,13 +39,14 @@ from camkit.post.apt import write_apt
 from camkit.post.gcode import write_gcode
 from camkit.report.verify_apt import report_run
 from camkit.toolpath.finish import initial_passes, strip_scallop
-from camkit.toolpath.frames import PassCurve
+from camkit.toolpath.frames import PassCurve, tool_side_sign
 from camkit.toolpath.interpolation import RationalInterpolation
 from camkit.toolpath.links import plan_links
 from camkit.toolpath.orientation import OrientationRules
 from camkit.toolpath.plan import CL_GOUGE_FRACTION, PassResult, PassSettings, plan_pass
-from camkit.verify.fixtures import load_fixtures
 from camkit.verify.motion_check import Limits, MotionCheck
+from camkit.verify.obstacles import load_fixtures, merge_obstacles, patch_obstacles
+from camkit.verify.scene import CLEARANCE_MESH_FRACTION
 from camkit.verify.verifier import PASS_REACH, Verifier, build_verifier
 
 __all__ = ["run", "RunResult", "PassOutcome", "Plan", "RunContext", "plan", "run_context",
@@ -81,6 +83,8 @@ class PassOutcome:
         would need a finer mesh than the scene builds; the exact checks still run).
     machine : MachinePass or None
         The pass as the machine's blocks (``output.gcode``), verified as it moves.
+    patch : str
+        The name of the patch it cuts.
     """
 
     result: PassResult
@@ -90,6 +94,7 @@ class PassOutcome:
     apt_check: MotionCheck
     fcl_swept_bottom: bool
     machine: MachinePass | None = None
+    patch: str = ""
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,6 +208,8 @@ class RunContext:
     interpolation : RationalInterpolation
     apt_tol : float
         The share of ``gouge_tolerance`` kept for the machine's linear interpolation.
+    patch : str or None
+        The patch of a multi-patch file it machines (None: the surface's one).
     """
 
     config: PipelineConfig
@@ -210,19 +217,60 @@ class RunContext:
     settings: PassSettings
     interpolation: RationalInterpolation
     apt_tol: float
+    patch: str | None = None
 
     @property
     def surface(self) -> Surface:
         return self.verifier.surface
 
 
+def machined_patches(config: PipelineConfig) -> list[str | None]:
+    """The patches a run machines: ``operation.patches``, else the surface's ``#patch``,
+    else every patch of a multi-patch file; ``[None]`` for a file of one surface.
+
+    Raises
+    ------
+    InputError
+        A name the file does not have (with the nearest one).
+    """
+    if config.patch is not None:
+        return [config.patch]
+    names = [s_.name for s_ in load_model(config.surface)]
+    if not config.operation.patches:
+        return [None] if len(names) == 1 else names
+    for i, name in enumerate(config.operation.patches):
+        if name not in names:
+            near = difflib.get_close_matches(name, names, n=1, cutoff=0.6)
+            hint = f" (did you mean '{near[0]}'?)" if near else ""
+            raise InputError(f"no patch named '{name}' in {config.surface.name}{hint}; patches: "
+                             + ", ".join(names), source=str(config.source),
+                             key=f"operation.patches[{i}]")
+    return list(config.operation.patches)
+
+
+def _obstacles(config: PipelineConfig, surface: Surface, cutter: FlatEndCutter, gouge: float):
+    """Fixtures and the part's other patches within the tool's reach of ``surface``."""
+    fixtures = load_fixtures(config.fixtures, source=str(config.source))
+    model = load_model(config.surface)
+    others = [s_ for s_ in model if s_.name != surface.name]
+    if len(model) == 1 or not others:
+        return fixtures
+    coarse = CLEARANCE_MESH_FRACTION * cutter.radius
+    sides = [tool_side_sign(s_, config.operation.tool_side) for s_ in others]
+    return merge_obstacles(fixtures, patch_obstacles(
+        others, sides, gouge, surface.tessellate(coarse).vertices, PASS_REACH * cutter.radius,
+        float(np.hypot(cutter.top, cutter.max_radius)), coarse))
+
+
 def run_context(config: PipelineConfig, progress: bool = False,
-                stages: _Stages | None = None) -> RunContext:
-    """Load the surface of a validated config and build its verifier and pass settings."""
+                stages: _Stages | None = None, patch: str | None = None) -> RunContext:
+    """Load the surface (``patch`` of a multi-patch file) of a validated config and build
+    its verifier (the part's other patches and the fixtures as obstacles) and pass
+    settings."""
     stages = stages or _Stages()
     t = time.perf_counter()
     op = config.operation
-    surface = load_surface(config.surface, patch=config.patch)
+    surface = load_surface(config.surface, patch=patch or config.patch)
     if surface.units != config.units:
         raise InputError(f"surface units '{surface.units}' differ from the pipeline's "
                          f"'{config.units}'", source=str(config.source), key="units")
@@ -230,19 +278,21 @@ def run_context(config: PipelineConfig, progress: bool = False,
     hs = config.holder
     holder = None if hs is None else Holder(hs.radius, hs.length, hs.top_radius)
     cutter = FlatEndCutter(config.cutter.radius, config.cutter.length, holder)
-    fixtures = load_fixtures(config.fixtures, source=str(config.source))
     apt_tol = APT_FRACTION * op.gouge_tolerance
-    limits = Limits(deviation=op.tolerance - apt_tol, gouge=op.gouge_tolerance - apt_tol)
+    limits = Limits(deviation=op.tolerance - apt_tol, gouge=op.gouge_tolerance - apt_tol,
+                    obstacle_margin=apt_tol)
     stages.add("load", t)
     t = time.perf_counter()
-    _say(progress, "tessellating the surface and building the collision scene")
-    verifier = build_verifier(surface, cutter, limits, op.tool_side, fixtures)
+    _say(progress, "tessellating the surface and building the collision scene"
+         + (f" (patch {patch})" if patch else ""))
+    obstacles = _obstacles(config, surface, cutter, op.gouge_tolerance)
+    verifier = build_verifier(surface, cutter, limits, op.tool_side, obstacles)
     stages.add("scene", t)
     settings = PassSettings(op.cc_tolerance, OrientationRules.from_operation(op),
                             op.max_iterations, op.samples_per_segment,
                             smooth=op.smooth_postures, verification=op.verification)
     interpolation = RationalInterpolation(op.end_condition, confirm_tolerance=apt_tol)
-    return RunContext(config, verifier, settings, interpolation, apt_tol)
+    return RunContext(config, verifier, settings, interpolation, apt_tol, patch)
 
 
 def _plan_one(ctx: RunContext, at, progress=False, reverse=False):
@@ -262,7 +312,7 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False):
         _say(progress, f"skipped: {e}")
         times["plan"] = time.perf_counter() - t
         return {"direction": op.direction, "at": float(at), "reverse": bool(reverse),
-                "reason": str(e)}, times
+                "patch": ctx.surface.name, "reason": str(e)}, times
     times["plan"] = time.perf_counter() - t
     t = time.perf_counter()
     x = machine_samples(res.motion, band.cutter.radius, ctx.apt_tol)
@@ -277,7 +327,7 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False):
         raise InfeasibleError(
             f"pass {op.direction}={float(at):g}: the GOTO poly-line a machine follows breaks "
             f"the tolerances (gouge {apt_check.max_gouge:.3g}, collision "
-            f"{apt_check.max_collision:.3g}, fixture contact {apt_check.max_fixture:.3g}, "
+            f"{apt_check.max_collision:.3g}, obstacle contact {apt_check.max_obstacle:.3g}, "
             f"deviation {apt_check.max_deviation:.3g}{unreached}) "
             f"although the motion's own checks passed; lower gouge_tolerance or report this case")
     mp = None
@@ -286,20 +336,23 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False):
                           ctx.apt_tol, apt_limits, APT_CHECK_SAMPLES, len(res.check.fit_w) - 1,
                           label=f"pass {op.direction}={float(at):g}")
     times["post"] = time.perf_counter() - t
-    return PassOutcome(res, x, tips, axes, apt_check, band.fcl_swept_bottom, mp), times
+    return PassOutcome(res, x, tips, axes, apt_check, band.fcl_swept_bottom, mp,
+                       ctx.surface.name), times
 
 
-#: Per worker process: the context of the config it planned last (FCL objects cannot be
-#: pickled, so each worker builds its own scene once per config).
+#: Per worker process: the contexts of the config it planned last, by patch (FCL objects
+#: cannot be pickled, so each worker builds its own scene once per config and patch).
 _WORKER_CONTEXT = {}
 
 
-def _plan_job(config, at, reverse=False):
+def _plan_job(config, at, reverse=False, patch=None):
     """One pass in a worker process (executor / Dask task)."""
-    ctx = _WORKER_CONTEXT.get("ctx")
-    if ctx is None or ctx.config != config:
-        ctx = run_context(config)
-        _WORKER_CONTEXT["ctx"] = ctx
+    if _WORKER_CONTEXT.get("config") != config:
+        _WORKER_CONTEXT.clear()
+        _WORKER_CONTEXT["config"] = config
+    ctx = _WORKER_CONTEXT.get(patch)
+    if ctx is None:
+        ctx = _WORKER_CONTEXT[patch] = run_context(config, patch=patch)
     return _plan_one(ctx, at, reverse=reverse)
 
 
@@ -323,6 +376,8 @@ class Plan:
         Its ``summary.json`` record (:func:`camkit.machine.post.machine_summary`).
     finish : dict or None
         With ``stepover``: the measured scallop across the passes (:func:`_finish`).
+    surfaces : tuple of Surface
+        Every machined patch (``surface`` is the first).
     """
 
     surface: Surface
@@ -335,6 +390,7 @@ class Plan:
     finish: dict | None = None
     #: The chosen non-cutting routes, one :class:`~camkit.toolpath.links.PassLinks` a pass.
     routes: tuple = ()
+    surfaces: tuple = ()
 
 
 def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
@@ -355,28 +411,35 @@ def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
     Plan
     """
     stages = _Stages()
-    ctx = run_context(config, progress, stages)
+    ctxs = [run_context(config, progress, stages, patch=n) for n in machined_patches(config)]
     op = config.operation
-    workers = min(op.workers or os.cpu_count() or 1, max(len(op.passes), 2 if op.stepover else 1))
+    jobs = len(op.passes) * len(ctxs)
+    workers = min(op.workers or os.cpu_count() or 1, max(jobs, 2 if op.stepover else 1))
     if executor is None and workers > 1:
-        _WORKER_CONTEXT["ctx"] = ctx  # forked workers start with it (no scene rebuilt)
+        # forked workers start with the contexts (no scene rebuilt)
+        _WORKER_CONTEXT.clear()
+        _WORKER_CONTEXT["config"] = config
+        _WORKER_CONTEXT.update({c.patch: c for c in ctxs})
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            return _plan_with(ctx, pool, progress, stages)
-    return _plan_with(ctx, executor, progress, stages)
+            return _plan_with(ctxs, pool, progress, stages)
+    return _plan_with(ctxs, executor, progress, stages)
 
 
 def _plan_passes(ctx: RunContext, executor, progress, stages: _Stages, passes):
     """Plan the passes ``passes`` (``(at, reverse)`` each): ``(outcomes, skipped)`` in
     their order."""
     config, op = ctx.config, ctx.config.operation
+    where = f"patch {ctx.patch}, " if ctx.patch else ""
     if executor is None:
         results = [_plan_one(ctx, at, progress, rev) for at, rev in passes]
     else:
-        futures = [executor.submit(_plan_job, config, float(at), bool(rev)) for at, rev in passes]
+        futures = [executor.submit(_plan_job, config, float(at), bool(rev), ctx.patch)
+                   for at, rev in passes]
         results = []
         for i, f in enumerate(futures):
             results.append(f.result())
-            _say(progress, f"pass {i + 1}/{len(futures)} ({op.direction}={passes[i][0]:g}) planned")
+            _say(progress, f"pass {i + 1}/{len(futures)} ({where}{op.direction}={passes[i][0]:g}) "
+                           f"planned")
     outcomes, skipped = [], []
     for item, times in results:
         for k, v in times.items():
@@ -415,7 +478,8 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     span = np.diff(region[0 if op.direction == "v" else 1])[0]
     first = initial_passes(ctx.surface, op.direction, region, h, v.cutter.radius, op.lead,
                            op.tilt, v.side)
-    _say(progress, f"stepover: {len(first)} passes for scallop {h:g} (first guess)")
+    where = f" on patch {ctx.patch}" if ctx.patch else ""
+    _say(progress, f"stepover{where}: {len(first)} passes for scallop {h:g} (first guess)")
     ats, planned, dead, skipped, measured = sorted(map(float, first)), {}, set(), [], {}
     plans = 0
     for _ in range(MAX_FINISH_ROUNDS):
@@ -437,9 +501,12 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
                 measured[key] = strip_scallop(ctx.surface, op.direction, v.side, v.cutter.radius,
                                               a.result.at, b.result.at, [a.result, b.result])
             wide = b.result.at - a.result.at > MIN_PASS_GAP * span
-            if measured[key][0] > h and wide:
+            over = measured[key][0] > h or measured[key][2] < measured[key][3]
+            if over and wide:
                 # the scallop grows as the square of the spacing: k strips of a k-th each
-                k = int(np.ceil(np.sqrt(min(measured[key][0], MAX_SPLIT ** 2 * h) / h)))
+                # (a strip not wholly reached as if its scallop were MAX_SPLIT^2 h)
+                got = measured[key][0] if measured[key][2] == measured[key][3] else np.inf
+                k = int(np.ceil(np.sqrt(min(got, MAX_SPLIT ** 2 * h) / h)))
                 k = max(2, k)
                 inserts += list(a.result.at + (b.result.at - a.result.at) * np.arange(1, k) / k)
         if not inserts:
@@ -449,64 +516,114 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     strips = [measured.get(((a.result.at, a.result.reverse), (b.result.at, b.result.reverse)))
               for a, b in zip(outcomes[:-1], outcomes[1:], strict=True)]
     strips = [s_ for s_ in strips if s_ is not None]
-    worst = max(strips, default=(0.0, (np.nan, np.nan), 0, 0), key=lambda s_: s_[0])
+    # where the first or last pass could not be cut on the region's edge (skipped): the
+    # strip from the edge to the nearest pass that was, measured against that pass alone
+    lo, hi = region[0 if op.direction == "v" else 1]
+    if outcomes and outcomes[0].result.at > lo + MIN_PASS_GAP * span:
+        strips.append(strip_scallop(ctx.surface, op.direction, v.side, v.cutter.radius, lo,
+                                    outcomes[0].result.at, [outcomes[0].result]))
+    if outcomes and outcomes[-1].result.at < hi - MIN_PASS_GAP * span:
+        strips.append(strip_scallop(ctx.surface, op.direction, v.side, v.cutter.radius,
+                                    outcomes[-1].result.at, hi, [outcomes[-1].result]))
+    worst = max(strips, default=(0.0, (np.nan, np.nan), 0, 0, np.zeros((0, 2))),
+                key=lambda s_: s_[0])
     reached, total = sum(s_[2] for s_ in strips), sum(s_[3] for s_ in strips)
+    missed = np.concatenate([s_[4] for s_ in strips]) if strips else np.zeros((0, 2))
     length = float(sum(np.linalg.norm(np.diff(o.tips, axis=0), axis=1).sum() for o in outcomes))
     return outcomes, skipped, {
         "max_scallop": worst[0], "scallop_limit": h,
         "covered_fraction": reached / total if total else 1.0,
+        "unreached": _unreached(missed, skipped),
         "passes": len(outcomes), "first_guess_passes": int(len(first)), "plans": plans,
         "order": op.order,
         "path_length": length, "cutting_time_s": 60.0 * length / config.output.feedrate,
-        "worst_uv": list(worst[1])}
+        "worst_uv": list(worst[1]), "patch": ctx.surface.name, "grid_points": int(total)}
 
 
-def _plan_with(ctx: RunContext, executor, progress, stages: _Stages) -> Plan:
-    config, op = ctx.config, ctx.config.operation
-    finish = None
-    if op.stepover is not None:
-        outcomes, skipped, finish = _finish(ctx, executor, progress, stages)
-    else:
-        outcomes, skipped = _plan_passes(ctx, executor, progress, stages,
-                                         _in_order(op.passes, op.order))
+def _unreached(missed, skipped):
+    """Where a finish leaves grid points no pass reaches: their count and ``(u, v)``
+    bounding box, and why (the skipped passes' reasons)."""
+    if len(missed) == 0:
+        return None
+    return {"grid_points": int(len(missed)),
+            "u": [float(missed[:, 0].min()), float(missed[:, 0].max())],
+            "v": [float(missed[:, 1].min()), float(missed[:, 1].max())],
+            "because": [s_["reason"] for s_ in skipped]}
+
+
+def _merge_finish(records):
+    """The ``surface_finish`` record of several patches: sums and worst values, and each
+    patch's own record under ``patches``."""
+    if len(records) == 1:
+        return records[0]
+    out = dict(records[0])
+    worst = max(records, key=lambda r: r["max_scallop"])
+    reached = sum(r["covered_fraction"] * r["grid_points"] for r in records)
+    total = sum(r["grid_points"] for r in records)
+    out.update({k: sum(r[k] for r in records) for k in
+                ("passes", "first_guess_passes", "plans", "path_length", "cutting_time_s",
+                 "grid_points")})
+    out.update(max_scallop=worst["max_scallop"], worst_uv=worst["worst_uv"],
+               worst_patch=worst["patch"], covered_fraction=reached / total if total else 1.0,
+               unreached=[dict(r["unreached"], patch=r["patch"]) for r in records
+                          if r["unreached"]] or None, patches=records)
+    return out
+
+
+def _plan_with(ctxs, executor, progress, stages: _Stages) -> Plan:
+    config, op = ctxs[0].config, ctxs[0].config.operation
+    outcomes, skipped, finishes, verifiers = [], [], [], []
+    for ctx in ctxs:
+        if op.stepover is not None:
+            done, sk, fin = _finish(ctx, executor, progress, stages)
+            finishes.append(fin)
+        else:
+            done, sk = _plan_passes(ctx, executor, progress, stages, _in_order(op.passes, op.order))
+        outcomes += done
+        skipped += sk
+        verifiers += [ctx.verifier] * len(done)
+    finish = _merge_finish(finishes) if finishes else None
+    surfaces = tuple(c.surface for c in ctxs)
     if outcomes:
         t = time.perf_counter()
         limits = Limits(deviation=op.tolerance, gouge=op.gouge_tolerance)
-        routes, links = _links(ctx, outcomes, limits)
+        routes, links = _links(verifiers, outcomes, config.output.rapid_clearance, limits)
         program, machine = (), None
         if config.output.gcode is not None:
             m, dialect = config.machine, config.output.gcode
             program = tuple(program_passes(outcomes, m, routes))
-            rapids = check_rapids(program, m, MODELS[dialect], ctx.verifier, limits,
-                                  PASS_REACH * ctx.verifier.cutter.radius)
+            rapids = check_rapids(program, m, MODELS[dialect], verifiers, limits,
+                                  PASS_REACH * config.cutter.radius)
             machine = machine_summary(program, outcomes, m, dialect, config.output.feedrate, rapids)
         stages.add("post", t)
-        return Plan(ctx.surface, tuple(outcomes), tuple(skipped), stages, links, program, machine,
-                    finish, tuple(routes))
+        return Plan(surfaces[0], tuple(outcomes), tuple(skipped), stages, links, program, machine,
+                    finish, tuple(routes), surfaces)
     links = {"moves": 0, "samples": 0, "max_intrusion": 0.0, "routes": []}
-    return Plan(ctx.surface, tuple(outcomes), tuple(skipped), stages, links)
+    return Plan(surfaces[0], tuple(outcomes), tuple(skipped), stages, links, finish=finish,
+                surfaces=surfaces)
 
 
-def _links(ctx: RunContext, outcomes, limits: Limits):
-    """The checked non-cutting routes of the program (:func:`camkit.toolpath.links.plan_links`)."""
-    v = ctx.verifier
+def _links(verifiers, outcomes, clearance, limits: Limits):
+    """The checked non-cutting routes of the program (:func:`camkit.toolpath.links.plan_links`),
+    each pass's with the verifier of its patch."""
     passes = []
-    for o in outcomes:
+    for v, o in zip(verifiers, outcomes, strict=True):
         uv = o.result.cls.uv[[0, -1]]
-        passes.append((o.tips, o.axes, v.side * ctx.surface.normal(uv[:, 0], uv[:, 1])))
-    return plan_links(passes, v, ctx.config.output.rapid_clearance, limits,
-                      PASS_REACH * v.cutter.radius)
+        passes.append((o.tips, o.axes, v.side * v.surface.normal(uv[:, 0], uv[:, 1])))
+    return plan_links(passes, list(verifiers), clearance, limits,
+                      PASS_REACH * verifiers[0].cutter.radius)
 
 
 def _pass_summary(o: PassOutcome):
     r, c, a = o.result, o.result.check, o.apt_check
     cls = r.cls
     return {
-        "direction": r.direction, "at": r.at, "reverse": bool(r.reverse), "n_cl": int(len(cls)),
+        "patch": o.patch, "direction": r.direction, "at": r.at, "reverse": bool(r.reverse),
+        "n_cl": int(len(cls)),
         "n_modifications": r.n_modifications, "max_gouge": c.max_gouge,
         "max_deviation": c.max_deviation, "collisions": c.collisions,
         "max_collision_depth": c.max_collision,
-        "max_fixture_contact": c.max_fixture,
+        "max_obstacle_contact": c.max_obstacle,
         "lead_deg": [float(cls.lead.min()), float(cls.lead.max())],
         "tilt_deg": [float(cls.tilt.min()), float(cls.tilt.max())],
         "samples_checked": int(len(c.x)),

@@ -24,9 +24,9 @@ from camkit.motion.rational_motion import RationalMotion
 from camkit.toolpath.frames import tool_side_sign
 from camkit.verify.certificate import certify_motion
 from camkit.verify.distance import SurfaceDistance
-from camkit.verify.fixtures import load_fixtures
 from camkit.verify.interference import InterferenceChecker
 from camkit.verify.motion_check import Limits
+from camkit.verify.obstacles import load_fixtures
 from camkit.verify.verifier import build_verifier
 
 R = 0.3
@@ -184,18 +184,19 @@ def box_intrusion(tips, axes, r, L, lo, hi, n=4000):
 
 def test_fixture_contact_fails_and_is_measured_on_a_plane(tmp_path):
     """A clamp 0.1 from an upright cutter's side on a plane: clear; moved to overlap the
-    shank by 0.05: the pose check reports the contact at FCL's depth, that of the
-    circumscribed octagonal prism (r / cos(22.5 deg) across its corners, r across its
-    flats, which face x here)."""
+    shank by 0.05: the pose check reports the contact at FCL's depth (its exact
+    cylinder), whatever the pose's turn about the axis."""
     s = plane()
     lim = Limits(0.01, 0.001)
     for gap, expect in ((0.1, 0.0), (-0.05, 0.05)):
         fx = load_fixtures([clamp(tmp_path, [R + gap, -1, 0.5], [R + gap + 0.5, 1, 1.5],
                                   f"c{gap}.stl")])
         v = build_verifier(s, FlatEndCutter(R, 2.0), lim, "+normal", fx)
-        m = np.eye(4)[None]
-        got = v.check_matrices(m).fixture[0]
-        assert got == pytest.approx(expect, abs=1e-9)
+        for turn in (0.0, 0.3, 1.0):
+            m = np.eye(4)
+            m[:2, :2] = [[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]]
+            got = v.check_matrices(m[None]).obstacle[0]
+            assert got == pytest.approx(expect, abs=1e-9)
 
 
 @pytest.mark.slow
@@ -216,7 +217,7 @@ def test_a_clamp_beside_the_pass_makes_the_tool_lean_away(tmp_path):
     cfg = dict(base, fixtures=[str(path)])
     res = camkit.run(cfg)
     p = res.summary["passes"][0]
-    assert p["max_fixture_contact"] == 0.0 and p["tilt_deg"][0] != 0.0
+    assert p["max_obstacle_contact"] == 0.0 and p["tilt_deg"][0] != 0.0
     assert res.summary["tool"]["fixtures"] == ["clamp.stl"]
     r = res.passes[0]
     assert box_intrusion(r.tips, r.axes, R, 2.0, lo, hi) <= 0.0
@@ -239,7 +240,7 @@ def test_a_clamp_on_the_pass_is_reported(tmp_path):
            "fixtures": [str(path)],
            "operation": {"direction": "v", "passes": [0.5], "workers": 1},
            "output": {"dir": str(tmp_path / "out")}}
-    with pytest.raises(InfeasibleError, match="touches a fixture"):
+    with pytest.raises(InfeasibleError, match="touches an obstacle"):
         camkit.run(cfg, write=False)
     assert not (tmp_path / "out").exists()
 

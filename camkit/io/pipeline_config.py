@@ -26,7 +26,8 @@ Keys (``*`` = required)::
                     smooth_postures bool; verification sampled|certified; order
                     oneway|zigzag (zigzag: every second pass cut the other way);
                     workers int in [1, 1024] (default: the machine's cores; 1 plans
-                    in this process)
+                    in this process); patches: names in a multi-patch file (default
+                    the surface's #patch, else all)
     output:         dir (relative to the pipeline file; default out/<name>);
                     report bool; feedrate > 0; rapid_clearance > 0 (model units);
                     gcode linuxcnc|linuxcnc-tcp|fanuc-tcp (needs machine) and
@@ -104,7 +105,7 @@ OPERATION_KEYS = ("strategy", "direction", "passes", "cc_tolerance", "tolerance"
                   "tilt_step", "tool_side", "orientation", "max_iterations",
                   "samples_per_segment", "on_infeasible", "end_condition",
                   "smooth_postures", "verification", "workers", "stepover", "region",
-                  "order")
+                  "order", "patches")
 OUTPUT_KEYS = ("dir", "report", "feedrate", "rapid_clearance", "gcode", "spindle_speed")
 
 
@@ -164,6 +165,9 @@ class OperationSpec:
     smooth_postures: bool = OPERATION_DEFAULTS["smooth_postures"]
     verification: str = OPERATION_DEFAULTS["verification"]
     order: str = OPERATION_DEFAULTS["order"]
+    #: patches of a multi-patch surface file to machine (empty: the ``#patch`` of
+    #: ``surface``, else all of them); names are checked against the file by the pipeline
+    patches: tuple[str, ...] = ()
     workers: int | None = OPERATION_DEFAULTS["workers"]
 
 
@@ -263,7 +267,7 @@ def _fixtures(ctx: Ctx, data, base_dir: Path) -> tuple[Path, ...]:
         path = Path(_normpath(Path(item) if Path(item).is_absolute() else base_dir / item))
         if not path.is_file():
             raise ctx.error(k, f"fixture mesh not found: {path}")
-        from camkit.verify.fixtures import read_fixture_mesh  # trimesh: only with fixtures
+        from camkit.verify.obstacles import read_fixture_mesh  # trimesh: only with fixtures
 
         try:  # read here too, so that a bad mesh is an error of this file and line
             read_fixture_mesh(path)
@@ -346,7 +350,27 @@ def _operation(ctx: Ctx, data) -> OperationSpec:
         order=pick("order", ORDERS),
         workers=(None if d.get("workers") is None else
                  ctx.integer(d, sec, "workers", 1, low=1, high=MAX_WORKERS)),
-        stepover=_stepover(ctx, d), region=_region(ctx, d))
+        stepover=_stepover(ctx, d), region=_region(ctx, d), patches=_patch_names(ctx, d))
+
+
+def _patch_names(ctx: Ctx, d: dict) -> tuple[str, ...]:
+    key = "operation.patches"
+    if "patches" not in d:
+        return ()
+    raw = d["patches"]
+    items = raw if isinstance(raw, list) else [raw]
+    if not items:
+        raise ctx.error(key, "must be a non-empty list of patch names (or leave it out: "
+                             "all patches)")
+    out = []
+    for i, x in enumerate(items):
+        k = f"{key}[{i}]" if isinstance(raw, list) else key
+        if not isinstance(x, str) or not x.strip():
+            raise ctx.error(k, f"expected a patch name, got {describe(x)}")
+        if x in out:
+            raise ctx.error(k, f"patch '{x}' is listed twice")
+        out.append(x)
+    return tuple(out)
 
 
 def _stepover(ctx: Ctx, d: dict) -> float | None:
@@ -448,6 +472,9 @@ def _build(data, ctx: Ctx, base_dir: Path, out_dir, stem: str,
     if operation.stepover is not None and operation.stepover >= cutter.radius:
         raise ctx.error("operation.stepover.scallop",
                         f"{operation.stepover:g} is not below the cutter radius {cutter.radius:g}")
+    if patch is not None and operation.patches:
+        raise ctx.error("operation.patches", f"give either surface: file#{patch} (one patch) "
+                                             f"or operation.patches (a list), not both")
     machine = parse_machine(ctx, d.get("machine"))
     if output.gcode is None and output.spindle_speed is not None:
         raise ctx.error("output.spindle_speed", "is for output.gcode (the G-code program); "

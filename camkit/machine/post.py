@@ -11,6 +11,7 @@ from camkit.machine.kinematics import Machine, inverse
 from camkit.machine.program import interpolate
 from camkit.motion.linear import pose_matrices
 from camkit.post.gcode import GcodePass, block_times
+from camkit.toolpath.links import per_pass
 from camkit.verify.motion_check import Limits
 
 __all__ = ["program_passes", "check_rapids", "machine_summary", "RAPID_SPACING",
@@ -100,14 +101,18 @@ def check_rapids(passes, machine: Machine, model: str, verifier, limits: Limits,
     in the machine's model (the first approach and the last retract, at fixed rotary
     angles, are straight in both models and checked with the APT path's links).
 
+    ``verifier``: one for all passes or one per pass (:func:`camkit.toolpath.links.per_pass`).
+
     Raises
     ------
     InfeasibleError
         Naming the rapid that would cut into the part.
     """
     worst, samples, moves = 0.0, 0, 0
-    r = verifier.cutter.radius
+    verifiers = per_pass(verifier, len(passes))
+    r = verifiers[0].cutter.radius
     for i in range(len(passes) - 1):
+        pair = [verifiers[i]] + ([verifiers[i + 1]] if verifiers[i + 1] is not verifiers[i] else [])
         chain = np.vstack([passes[i].retract[None], passes[i].after, passes[i + 1].before,
                            passes[i + 1].approach[None]])
         for ja, jb in zip(chain[:-1], chain[1:], strict=True):
@@ -119,8 +124,12 @@ def check_rapids(passes, machine: Machine, model: str, verifier, limits: Limits,
                 t, a = interpolate(machine, model, np.stack([ja, jb]), si)
                 return pose_matrices(t, a)
 
-            n, depth, at = verifier.move_intrusion(pose_at, s, tips, reach, limits)
-            samples += n
+            depth, at = 0.0, 0.0
+            for v in pair:  # a rapid between patches: checked with both passes' verifiers
+                n, d, a = v.move_intrusion(pose_at, s, tips, reach, limits)
+                samples += n
+                if d >= depth:
+                    depth, at = d, a
             worst = max(worst, depth)
             if depth > limits.gouge:
                 raise InfeasibleError(

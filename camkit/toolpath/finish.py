@@ -92,11 +92,14 @@ def initial_passes(surface, direction, region, scallop, radius, lead, tilt, side
 
 
 def strip_scallop(surface, direction, side, radius, pa, pb, results):
-    """Largest material left between two planned passes at ``pa < pb``.
+    """Largest material left between two planned passes at ``pa < pb`` (or beside one:
+    the strip from a region's edge to its first or last pass).
 
-    ``results``: the two passes' ``PassResult`` (motion and CLs). Returns ``(scallop,
-    uv of the worst point, grid points reached, grid points)``; the scallop is ``inf``
-    where a grid point is under neither pass.
+    ``results``: the passes' ``PassResult`` (motion and CLs), the along-range taken from
+    the first. Returns ``(scallop, uv of the worst point, grid points reached, grid
+    points, uv of the grid points not reached (k, 2))``; the scallop is the largest over
+    the points some pass reaches (0 where none does), the points no pass reaches are
+    counted and returned apart.
     """
     f = (np.arange(ACROSS_SAMPLES) + 1) / (ACROSS_SAMPLES + 1)
     p = pa + f * (pb - pa)
@@ -125,5 +128,8 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results):
         x_seed = np.interp(W.ravel(), ws, knots)
         h, _ = swept_deviation(r.motion, radius, d.point, n, x_seed)
         left = np.minimum(left, np.where(np.isfinite(h), h, np.inf))
-    k = int(np.argmax(left))
-    return float(left[k]), (float(u[k]), float(v[k])), int(np.count_nonzero(np.isfinite(left))), len(left)
+    reached = np.isfinite(left)
+    k = int(np.argmax(np.where(reached, left, -np.inf))) if reached.any() else 0
+    worst = float(left[k]) if reached.any() else 0.0
+    missed = np.stack([u[~reached], v[~reached]], axis=1)
+    return worst, (float(u[k]), float(v[k])), int(np.count_nonzero(reached)), len(left), missed

@@ -161,6 +161,35 @@ class _MoveChecker:
         return worst
 
 
+class _Both:
+    """The move checks of two passes' verifiers (a link between patches): the worse."""
+
+    def __init__(self, a: _MoveChecker, b: _MoveChecker):
+        self.a, self.b, self.limits = a, b, a.limits
+
+    def chain(self, tips, axes):
+        wa = self.a.chain(tips, axes)
+        return wa if wa[0] > self.limits.gouge else max(wa, self.b.chain(tips, axes),
+                                                        key=lambda w: w[0])
+
+    @property
+    def worst(self):
+        return max(self.a.worst, self.b.worst)
+
+    @worst.setter
+    def worst(self, value):
+        self.a.worst = max(self.a.worst, value)
+
+
+def per_pass(verifier, n: int) -> list:
+    """``verifier`` for each of ``n`` passes: a sequence as given, one verifier repeated."""
+    if isinstance(verifier, (list, tuple)):
+        if len(verifier) != n:
+            raise ValueError(f"{len(verifier)} verifiers for {n} passes")
+        return list(verifier)
+    return [verifier] * n
+
+
 def _choose(checker, name, candidates, chain_of):
     """The first candidate whose chain is clear; else an InfeasibleError naming each."""
     tried = []
@@ -183,7 +212,9 @@ def plan_links(passes, verifier, clearance: float, limits, reach: float):
     passes : sequence of (tips (m, 3), axes (m, 3), normals (2, 3))
         GOTO points of each pass in cutting order, with the tool-side unit surface normal
         at its first and last CC point.
-    verifier : Verifier
+    verifier : Verifier or sequence of Verifier
+        One for all passes, or one per pass (the verifier of the patch it cuts: its
+        approach and retract are checked with it, a link with both passes' verifiers).
     clearance : float
         ``output.rapid_clearance`` (model units, > 0).
     limits : Limits
@@ -203,11 +234,15 @@ def plan_links(passes, verifier, clearance: float, limits, reach: float):
     InfeasibleError
         A pass end or a link with no clear route.
     """
-    checker = _MoveChecker(verifier, reach, limits)
-    r = verifier.cutter.radius
-    z_safe = float(verifier.surface.control_points[..., 2].max()) + clearance + r
+    verifiers = per_pass(verifier, len(passes))
+    own = {}
+    checkers = [own.setdefault(id(v), _MoveChecker(v, reach, limits)) for v in verifiers]
+    r = verifiers[0].cutter.radius if verifiers else 0.0
+    z_safe = max((float(v.surface.control_points[..., 2].max()) for v in verifiers),
+                 default=0.0) + clearance + r
     ends = []
     for i, (tips, axes, normals) in enumerate(passes):
+        checker = checkers[i]
         tips, axes = np.asarray(tips, float), np.asarray(axes, float)
         t0, t1 = tips[0], tips[-1]
         n0, n1 = (np.asarray(n, float) for n in normals)
@@ -229,12 +264,15 @@ def plan_links(passes, verifier, clearance: float, limits, reach: float):
             ta, aa, tb, ab = retract.tips[-1], retract.axes[-1], nxt.tips[0], nxt.axes[0]
             cands = {"direct": (np.zeros((0, 3)), np.zeros((0, 3))),
                      "safe": _safe_route(ta, aa, tb, ab, z_safe)}
-            to_next = _choose(checker, f"link from pass {i} to pass {i + 1}", cands,
+            a, b = checkers[i], checkers[i + 1]
+            to_next = _choose(a if a is b else _Both(a, b), f"link from pass {i} to pass {i + 1}",
+                              cands,
                               lambda p, a, ta=ta, aa=aa, tb=tb, ab=ab: (
                                   np.vstack([ta, p, tb]), np.vstack([aa, a, ab])))
             moves += len(to_next.tips) + 1
         links.append(PassLinks(approach, retract, to_next))
-    record = {"moves": moves, "samples": checker.samples, "max_intrusion": checker.worst,
+    record = {"moves": moves, "samples": sum(c.samples for c in own.values()),
+              "max_intrusion": max((c.worst for c in own.values()), default=0.0),
               "routes": [{"approach": pl.approach.kind, "retract": pl.retract.kind,
                           "to_next": None if pl.to_next is None else pl.to_next.kind}
                          for pl in links]}

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from camkit.errors import InfeasibleError
+from camkit.geometry import dualquat as dqm
 from camkit.motion.rational_motion import RationalMotion
 from camkit.options import OPERATION_DEFAULTS
 from camkit.toolpath.cc_points import cc_parameters
@@ -170,11 +171,17 @@ def _check_regular(curve):
             f"cutting direction is undefined there")
 
 
-def _infeasible(curve, w, ori: Orientation, idx, rules: OrientationRules):
+def _infeasible(curve, w, ori: Orientation, idx, rules: OrientationRules, verifier=None):
     uv = curve.uv(w[idx])
     pt = curve.points(w[idx])
-    if np.isinf(ori.collision[idx]):  # Verifier.check_postures: a fixture is touched
-        what = "touches a fixture"
+    if np.isinf(ori.collision[idx]):  # Verifier.check_postures: an obstacle is touched
+        name = "a fixture, or another patch of the part deeper than gouge_tolerance"
+        if verifier is not None and verifier.obstacles is not None:
+            m = dqm.dq_to_matrix(ori.poses[idx][None])
+            _, at = verifier.obstacles.depth(m, verifier.cutter, verifier.limits.obstacle_margin)
+            if np.all(np.isfinite(at[0])):
+                name = verifier.obstacles.name_at(at[0])
+        what = f"touches an obstacle ({name})"
     else:
         what = ("gouges" if ori.gouge[idx] > ori.collision[idx] else "collides") + \
             f" by {max(ori.gouge[idx], ori.collision[idx]):.4g}"
@@ -220,7 +227,7 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
     ori = orient(curve, w, verifier, accept, rules, correct=settings.correct)
     initial_w, g0, c0 = w.copy(), ori.default_gouge, ori.default_collision
     if settings.correct and not ori.feasible.all():
-        raise _infeasible(curve, w, ori, int(np.flatnonzero(~ori.feasible)[0]), rules)
+        raise _infeasible(curve, w, ori, int(np.flatnonzero(~ori.feasible)[0]), rules, verifier)
     cls = PassCLs.at(curve, w, ori.lead, ori.tilt, ori.poses)
     if settings.correct and settings.smooth:
         cls = _smooth(curve, cls, verifier, accept)
@@ -291,7 +298,7 @@ def _supplementary_cls(curve, cls: PassCLs, new_w, verifier: Verifier, accept,
         found = orient(curve, new_w[bad], verifier, accept, rules)
         if not found.feasible.all():
             raise _infeasible(curve, new_w[bad], found,
-                              int(np.flatnonzero(~found.feasible)[0]), rules)
+                              int(np.flatnonzero(~found.feasible)[0]), rules, verifier)
         lead_i[bad], tilt_i[bad], poses[bad] = found.lead, found.tilt, found.poses
     return PassCLs.at(curve, new_w, lead_i, tilt_i, poses)
 
@@ -333,9 +340,9 @@ def _smooth(curve, cls: PassCLs, verifier: Verifier, accept) -> PassCLs:
 def _worst(curve, check):
     """One line on the worst remaining problem of a check."""
     c, lim = check.checks, check.limits
-    if (c.fixture > 0.0).any():
-        k = int(np.argmax(c.fixture))
-        return f"the tool touches a fixture ({c.fixture[k]:.3g} deep) at motion parameter {check.x[k]:.4g}"
+    if (c.obstacle > 0.0).any():
+        k = int(np.argmax(c.obstacle))
+        return f"the tool touches an obstacle ({c.obstacle[k]:.3g} deep) at motion parameter {check.x[k]:.4g}"
     if check.pose_fails.any():
         k = int(np.argmax(np.maximum(c.gouge, c.collision)))
         kind, depth = (("gouge", c.gouge[k]) if c.gouge[k] >= c.collision[k]
@@ -367,7 +374,7 @@ def _supplementary(curve, interpolation: Interpolation, path, check: MotionCheck
         cc, seed = interpolation.contacts(path, check.x[pf], cls, radius)
         cand_w.append(curve.closest_parameter(cc, seed))
         bad = np.maximum(c.gouge[pf], c.collision[pf]) / lim.gouge
-        cand_bad.append(np.where(c.fixture[pf] > 0.0, np.inf, bad))
+        cand_bad.append(np.where(c.obstacle[pf] > 0.0, np.inf, bad))
     ff = np.flatnonzero(check.fit_fails)
     if ff.size:
         cand_w.append(check.fit_w[ff])

@@ -37,7 +37,7 @@ SIDE_AROUND = 24
 SIDE_LEVELS = 8
 
 
-_FIELDS = ("gouge", "gouge_uv", "collision", "collision_uv", "fixture")
+_FIELDS = ("gouge", "gouge_uv", "collision", "collision_uv", "obstacle")
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,20 +53,20 @@ class PoseChecks:
     collision : (n,) ndarray
         Depth of the deepest side (or holder) point inside the material (>= 0).
     collision_uv : (n, 2) ndarray
-    fixture : (n,) ndarray
-        How deep the tool reaches into a fixture (:mod:`camkit.verify.fixtures`; any
-        contact > 0 fails). Default: no fixtures, zeros.
+    obstacle : (n,) ndarray
+        How deep the tool reaches into an obstacle: a fixture, or another patch's mesh
+        (:mod:`camkit.verify.obstacles`; any contact > 0 fails). Default: none, zeros.
     """
 
     gouge: np.ndarray
     gouge_uv: np.ndarray
     collision: np.ndarray
     collision_uv: np.ndarray
-    fixture: np.ndarray | None = None
+    obstacle: np.ndarray | None = None
 
     def __post_init__(self):
-        if self.fixture is None:
-            object.__setattr__(self, "fixture", np.zeros(len(self.gouge)))
+        if self.obstacle is None:
+            object.__setattr__(self, "obstacle", np.zeros(len(self.gouge)))
 
     @staticmethod
     def concatenate(parts):
@@ -87,8 +87,8 @@ class PoseChecks:
             getattr(out, f)[index] = getattr(other, f)
         return out
 
-    def with_fixture(self, depth) -> PoseChecks:
-        """The same checks with the fixture depths ``depth (n,)``."""
+    def with_obstacle(self, depth) -> PoseChecks:
+        """The same checks with the obstacle depths ``depth (n,)``."""
         return PoseChecks(self.gouge, self.gouge_uv, self.collision, self.collision_uv,
                           np.asarray(depth, float))
 

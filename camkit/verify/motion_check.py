@@ -49,10 +49,15 @@ class Limits:
     gouge : float
         Largest admissible depth of the bottom below the surface, and of the side inside
         the material.
+    obstacle_margin : float
+        How far the tool must keep from obstacles (:mod:`camkit.verify.obstacles`): the
+        tool is grown by it in their checks. A motion keeps the share that its machine's
+        poly-line may deviate from it, so that the poly-line (checked with 0) is clear too.
     """
 
     deviation: float
     gouge: float
+    obstacle_margin: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,9 +119,9 @@ class MotionCheck:
         return float(self.checks.collision.max(initial=0.0))
 
     @property
-    def max_fixture(self) -> float:
-        """Deepest contact of the tool with a fixture (0: none touched)."""
-        return float(self.checks.fixture.max(initial=0.0))
+    def max_obstacle(self) -> float:
+        """Deepest contact of the tool with an obstacle (0: none touched)."""
+        return float(self.checks.obstacle.max(initial=0.0))
 
     @property
     def collisions(self) -> int:
@@ -149,16 +154,16 @@ def check_poses(verifier: Verifier, pose_at, x, limits: Limits, prove_clear: boo
     hull_flags : int
     """
     checker, scene, cutter = verifier.checker, verifier.scene, verifier.cutter
-    fixtures = verifier.fixtures
+    obstacles, grow = verifier.obstacles, limits.obstacle_margin
     x = np.asarray(x, dtype=float)
     mats = pose_at(x)
     z0 = checker.side_z_min
 
     def swept(ma, mb):
-        """FCL flags of the segments: (part shank or holder, part bottom, fixture)."""
+        """FCL flags of the segments: (part shank or holder, part bottom, obstacle)."""
         s = scene.swept_shank_hits(ma, mb, cutter.radius, z0, cutter.length, cutter.holder)
         g = scene.swept_bottom_gouges(ma, mb, cutter.radius)
-        f = (fixtures.swept_hits(ma, mb, cutter) if fixtures is not None
+        f = (obstacles.swept_hits(ma, mb, cutter, grow) if obstacles is not None
              else np.zeros(len(ma), bool))
         return s, g, f
 
@@ -176,8 +181,8 @@ def check_poses(verifier: Verifier, pose_at, x, limits: Limits, prove_clear: boo
             out = PoseChecks.zeros(len(m))
             if not clear.all():
                 out = out.put(~clear, checker.check(m[~clear], side_mask=side_mask[~clear]))
-        if fixtures is not None:
-            out = out.with_fixture(fixtures.depth(m, cutter)[0])
+        if obstacles is not None:
+            out = out.with_obstacle(obstacles.depth(m, cutter, grow)[0])
         return out
 
     res = exact(mats, side)
@@ -206,18 +211,18 @@ def check_poses(verifier: Verifier, pose_at, x, limits: Limits, prove_clear: boo
             xs.append(xk)
             parts.append(PoseChecks(*scene.intrusion(pose_at(xk), cutter.radius, cutter.length, shk,
                                                       cutter.holder)))
-        if fx.any():  # a fixture still flagged between clear samples counts as touched
-            d, _ = fixtures.swept_depth(pose_at(lo[fx]), pose_at(hi[fx]), cutter)
+        if fx.any():  # an obstacle still flagged between clear samples counts as touched
+            d, _ = obstacles.swept_depth(pose_at(lo[fx]), pose_at(hi[fx]), cutter, grow)
             xs.append(0.5 * (lo[fx] + hi[fx]))
-            parts.append(PoseChecks.zeros(int(fx.sum())).with_fixture(d))
+            parts.append(PoseChecks.zeros(int(fx.sum())).with_obstacle(d))
     allx = np.concatenate(xs)
     order = np.argsort(allx, kind="stable")
     return allx[order], PoseChecks.concatenate(parts).take(order), hull_flags
 
 
 def _pose_fails(res: PoseChecks, limits: Limits):
-    """Gouge or collision beyond the limit, or any contact with a fixture."""
-    return (res.gouge > limits.gouge) | (res.collision > limits.gouge) | (res.fixture > 0.0)
+    """Gouge or collision beyond the limit, or any contact with an obstacle."""
+    return (res.gouge > limits.gouge) | (res.collision > limits.gouge) | (res.obstacle > 0.0)
 
 
 def sample_parameters(knots, samples_per_segment):

@@ -33,9 +33,9 @@ from camkit.options import OPERATION_DEFAULTS
 from camkit.toolpath.frames import PassCurve, cutter_poses, local_frames, tool_side_sign
 from camkit.verify import motion_check as mc
 from camkit.verify.distance import SurfaceDistance
-from camkit.verify.fixtures import Fixtures
 from camkit.verify.interference import InterferenceChecker, PoseChecks
 from camkit.verify.motion_check import Limits, MotionCheck
+from camkit.verify.obstacles import Obstacles
 from camkit.verify.scene import CLEARANCE_MESH_FRACTION, CollisionScene
 
 __all__ = ["Verifier", "build_verifier", "pass_points", "Limits", "PASS_REACH",
@@ -75,8 +75,9 @@ class Verifier:
         The exact narrow phase.
     scene : CollisionScene
         The FCL broad phase (the whole surface, or a pass's band of it).
-    fixtures : Fixtures or None
-        Closed meshes the whole tool must never touch (:mod:`camkit.verify.fixtures`).
+    obstacles : Obstacles or None
+        Meshes the whole tool must never touch: fixtures, and the other patches of the
+        part moved into the material by the gouge limit (:mod:`camkit.verify.obstacles`).
     """
 
     surface: Surface
@@ -85,7 +86,7 @@ class Verifier:
     limits: Limits
     checker: InterferenceChecker
     scene: CollisionScene
-    fixtures: Fixtures | None = None
+    obstacles: Obstacles | None = None
 
     # ------------------------------------------------------------------ derived contexts
     def near(self, points, reach) -> Verifier:
@@ -134,8 +135,8 @@ class Verifier:
         side = self.scene.shank_hits(matrices, c.radius, self.checker.side_z_min, c.length,
                                      c.holder)
         out = self.checker.check(matrices, side_mask=side)
-        if self.fixtures is not None:
-            out = out.with_fixture(self.fixtures.depth(matrices, c)[0])
+        if self.obstacles is not None:
+            out = out.with_obstacle(self.obstacles.depth(matrices, c, self.limits.obstacle_margin)[0])
         return out
 
     def check_postures(self, curve: PassCurve, w, lead, tilt):
@@ -154,12 +155,12 @@ class Verifier:
             Unit dual quaternions.
         gouge, collision : (m,) ndarray
             Depths in model units (0 where clear); ``collision`` is ``inf`` where the tool
-            touches a fixture (never admissible).
+            touches an obstacle (never admissible).
         """
         origin, rot = local_frames(curve, np.atleast_1d(np.asarray(w, dtype=float)))
         poses = cutter_poses(origin, rot, lead, tilt, self.cutter.radius)
         res = self.check_matrices(dqm.dq_to_matrix(poses))
-        return poses, res.gouge, np.where(res.fixture > 0.0, np.inf, res.collision)
+        return poses, res.gouge, np.where(res.obstacle > 0.0, np.inf, res.collision)
 
     def check_poses(self, pose_at, x, limits: Limits | None = None, prove_clear: bool = False):
         """Gouge and collision along a path, refined where FCL flags
@@ -251,7 +252,7 @@ def pass_points(curve: PassCurve, spacing: float) -> np.ndarray:
 
 def build_verifier(surface: Surface, cutter: FlatEndCutter, limits: Limits,
                    tool_side: str = OPERATION_DEFAULTS["tool_side"],
-                   fixtures: Fixtures | None = None) -> Verifier:
+                   obstacles: Obstacles | None = None) -> Verifier:
     """The verifier of a surface, a cutter and limits: the FCL clearance scene of the
     whole surface and the exact checker with rim samples fine enough for ``limits.gouge``.
     The fine gouge mesh is tessellated per band (:meth:`Verifier.near`,
@@ -264,7 +265,7 @@ def build_verifier(surface: Surface, cutter: FlatEndCutter, limits: Limits,
     limits : Limits
     tool_side : str
         One of :data:`camkit.options.TOOL_SIDES`.
-    fixtures : Fixtures, optional
+    obstacles : Obstacles, optional
         Meshes the tool (cutter and holder, ``cutter.holder``) must never touch.
 
     Returns
@@ -275,4 +276,4 @@ def build_verifier(surface: Surface, cutter: FlatEndCutter, limits: Limits,
     scene = CollisionScene.build(surface, side, limits.gouge, cutter.radius, fine=False)
     checker = InterferenceChecker(SurfaceDistance(surface, side), cutter,
                                   InterferenceChecker.rim_points_for(cutter.radius, limits.gouge))
-    return Verifier(surface, side, cutter, limits, checker, scene, fixtures)
+    return Verifier(surface, side, cutter, limits, checker, scene, obstacles)
