@@ -127,6 +127,10 @@ class RunResult:
     out_dir: Path | None
     program: tuple = ()
     routes: tuple = ()
+    #: every machined patch (``surface`` is the first)
+    surfaces: tuple = ()
+    #: per patch: ``(uv, left)`` of the finish's measured strips (:attr:`Plan.scallop_maps`)
+    scallop_maps: dict | None = None
 
     @property
     def motions(self):
@@ -391,6 +395,8 @@ class Plan:
     #: The chosen non-cutting routes, one :class:`~camkit.toolpath.links.PassLinks` a pass.
     routes: tuple = ()
     surfaces: tuple = ()
+    #: per patch name: ``(uv (k, 2), left (k,))`` of the measured strips (``stepover``)
+    scallop_maps: dict | None = None
 
 
 def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
@@ -470,7 +476,7 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     pass (in the order across the region) is cut the other way; a pass whose place in
     that order changes is planned again in its new direction (each position at most
     once each way), and the strips beside it are measured again. Returns ``(outcomes,
-    skipped, finish record)``."""
+    skipped, finish record, measured strips)``."""
     config, op = ctx.config, ctx.config.operation
     v = ctx.verifier
     region = _region(config, ctx.surface)
@@ -501,11 +507,11 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
                 measured[key] = strip_scallop(ctx.surface, op.direction, v.side, v.cutter.radius,
                                               a.result.at, b.result.at, [a.result, b.result])
             wide = b.result.at - a.result.at > MIN_PASS_GAP * span
-            over = measured[key][0] > h or measured[key][2] < measured[key][3]
-            if over and wide:
+            st = measured[key]
+            if (st.scallop > h or st.reached < st.points) and wide:
                 # the scallop grows as the square of the spacing: k strips of a k-th each
                 # (a strip not wholly reached as if its scallop were MAX_SPLIT^2 h)
-                got = measured[key][0] if measured[key][2] == measured[key][3] else np.inf
+                got = st.scallop if st.reached == st.points else np.inf
                 k = int(np.ceil(np.sqrt(min(got, MAX_SPLIT ** 2 * h) / h)))
                 k = max(2, k)
                 inserts += list(a.result.at + (b.result.at - a.result.at) * np.arange(1, k) / k)
@@ -525,19 +531,27 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     if outcomes and outcomes[-1].result.at < hi - MIN_PASS_GAP * span:
         strips.append(strip_scallop(ctx.surface, op.direction, v.side, v.cutter.radius,
                                     outcomes[-1].result.at, hi, [outcomes[-1].result]))
-    worst = max(strips, default=(0.0, (np.nan, np.nan), 0, 0, np.zeros((0, 2))),
-                key=lambda s_: s_[0])
-    reached, total = sum(s_[2] for s_ in strips), sum(s_[3] for s_ in strips)
-    missed = np.concatenate([s_[4] for s_ in strips]) if strips else np.zeros((0, 2))
+    worst = max(strips, key=lambda s_: s_.scallop) if strips else None
+    reached, total = sum(s_.reached for s_ in strips), sum(s_.points for s_ in strips)
+    missed = np.concatenate([s_.missed_uv for s_ in strips]) if strips else np.zeros((0, 2))
     length = float(sum(np.linalg.norm(np.diff(o.tips, axis=0), axis=1).sum() for o in outcomes))
     return outcomes, skipped, {
-        "max_scallop": worst[0], "scallop_limit": h,
+        "max_scallop": worst.scallop if worst else 0.0, "scallop_limit": h,
         "covered_fraction": reached / total if total else 1.0,
         "unreached": _unreached(missed, skipped),
         "passes": len(outcomes), "first_guess_passes": int(len(first)), "plans": plans,
         "order": op.order,
         "path_length": length, "cutting_time_s": 60.0 * length / config.output.feedrate,
-        "worst_uv": list(worst[1]), "patch": ctx.surface.name, "grid_points": int(total)}
+        "worst_uv": list(worst.worst_uv) if worst else [np.nan, np.nan],
+        "patch": ctx.surface.name, "grid_points": int(total)}, strips
+
+
+def _scallop_map(strips):
+    """``(uv (k, 2), left (k,))``: every measured grid point of a finish (``inf``:
+    reached by no pass), for the report's material-left map."""
+    if not strips:
+        return np.zeros((0, 2)), np.zeros(0)
+    return np.concatenate([s_.uv for s_ in strips]), np.concatenate([s_.left for s_ in strips])
 
 
 def _unreached(missed, skipped):
@@ -572,11 +586,12 @@ def _merge_finish(records):
 
 def _plan_with(ctxs, executor, progress, stages: _Stages) -> Plan:
     config, op = ctxs[0].config, ctxs[0].config.operation
-    outcomes, skipped, finishes, verifiers = [], [], [], []
+    outcomes, skipped, finishes, verifiers, scallop_maps = [], [], [], [], {}
     for ctx in ctxs:
         if op.stepover is not None:
-            done, sk, fin = _finish(ctx, executor, progress, stages)
+            done, sk, fin, strips = _finish(ctx, executor, progress, stages)
             finishes.append(fin)
+            scallop_maps[ctx.surface.name] = _scallop_map(strips)
         else:
             done, sk = _plan_passes(ctx, executor, progress, stages, _in_order(op.passes, op.order))
         outcomes += done
@@ -597,10 +612,10 @@ def _plan_with(ctxs, executor, progress, stages: _Stages) -> Plan:
             machine = machine_summary(program, outcomes, m, dialect, config.output.feedrate, rapids)
         stages.add("post", t)
         return Plan(surfaces[0], tuple(outcomes), tuple(skipped), stages, links, program, machine,
-                    finish, tuple(routes), surfaces)
+                    finish, tuple(routes), surfaces, scallop_maps)
     links = {"moves": 0, "samples": 0, "max_intrusion": 0.0, "routes": []}
     return Plan(surfaces[0], tuple(outcomes), tuple(skipped), stages, links, finish=finish,
-                surfaces=surfaces)
+                surfaces=surfaces, scallop_maps=scallop_maps)
 
 
 def _links(verifiers, outcomes, clearance, limits: Limits):
@@ -758,7 +773,8 @@ def run(pipeline, out_dir=None, progress=False, write=True, executor=None):
     summary = summarise(config, outcomes, planned.skipped, planned.stages, planned.links,
                         planned.machine, planned.finish)
     result = RunResult(config, planned.surface, outcomes, planned.skipped, summary,
-                       target if write else None, planned.program, planned.routes)
+                       target if write else None, planned.program, planned.routes,
+                       planned.surfaces, planned.scallop_maps)
     if write:
         report = None
         if config.output.report:

@@ -100,7 +100,8 @@ def test_verdict_says_what_is_left_how_much_and_where():
     above the tolerance and everything was machined; otherwise each with its numbers."""
     from types import SimpleNamespace
 
-    from camkit.report.html import _verdict
+    from camkit.report.html import _verdict_html as _verdict
+    from camkit.report.html import verdict
     base = {"n_points": 1000, "gouge_points": 0, "max_gouge": 0.0, "excess_points": 0,
             "n_excess_beyond_band": 0, "max_excess": 0.004, "n_unmachined": 0, "n_not_covered": 0}
     region = {"uv_min": [0.1, 0.2], "uv_max": [0.3, 0.9]}
@@ -117,3 +118,15 @@ def test_verdict_says_what_is_left_how_much_and_where():
     assert "27.0 % of the surface not machined" in v and 'class="ok"' not in v
     v = _verdict(dm(gouge_points=3, max_gouge=0.002))
     assert "3 grid points gouged" in v and "deepest 0.002" in v
+    # with a finish record: its scallop above the limit, and what no pass reaches, by why
+    finish = {"max_scallop": 0.0246, "scallop_limit": 0.01, "worst_uv": [0.53, 0.8],
+              "unreached": [{"grid_points": 448, "u": [0.086, 0.889], "v": [0.02, 0.143],
+                             "patch": "body_upper_0",
+                             "because": ["pass u=0: ... deg: the default posture touches an "
+                                         "obstacle (patch spout_0)"]}]}
+    ok, text = verdict(dm(), finish)
+    assert not ok and "scallop up to 0.0246 above the limit 0.01" in text
+    assert ("448 scallop grid points of patch body_upper_0 reached by no pass, u [0.086, 0.889], "
+            "v [0.02, 0.143] (the default posture touches an obstacle (patch spout_0))") in text
+    ok, text = verdict(dm(), dict(finish, max_scallop=0.009, unreached=None))
+    assert ok and "scallop within 0.01" in text

@@ -64,8 +64,9 @@ def test_plane_measured_scallop_is_the_formula(tmp_path, h):
     pair = (0.3, 0.3 + w / 4.0)                      # one formula strip apart
     res = _planned(tmp_path, PLANE, pair)
     assert all(np.allclose(o.result.cls.lead, 5.0) for o in res.passes)
-    sc, _, reached, total, _ = strip_scallop(s, "v", 1.0, R, *pair, [o.result for o in res.passes])
-    assert reached == total
+    st = strip_scallop(s, "v", 1.0, R, *pair, [o.result for o in res.passes])
+    sc = st.scallop
+    assert st.reached == st.points
     assert sc == pytest.approx(h, rel=8 * h / R)
 
 
@@ -87,8 +88,9 @@ def test_cylinder_measured_scallop_is_the_formula(tmp_path, sign, lead):
         pair = (ps[1], ps[1] + (ps[2] - ps[1]) / FIRST_GUESS_FRACTION)   # one formula strip
         res = _planned(tmp_path, cyl, pair, lead=lead)
         assert all(np.allclose(o.result.cls.lead, lead) for o in res.passes)
-        sc, _, reached, total, _ = strip_scallop(s, "v", side, R, *pair, [o.result for o in res.passes])
-        assert reached == total
+        st = strip_scallop(s, "v", side, R, *pair, [o.result for o in res.passes])
+        sc = st.scallop
+        assert st.reached == st.points
         errors.append(abs(sc - h) / h)
     # exact to second order: the relative error falls with h (as w^2, so about 4x here)
     assert errors[1] < 0.05 and errors[1] < errors[0] / 2.5, errors

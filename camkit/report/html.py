@@ -310,10 +310,12 @@ def _uv_extent(region) -> str:
             f"{_rounded(region['uv_max'], TABLE_DECIMALS - 1)}")
 
 
-def _verdict(dm) -> str:
-    """The report's headline: the finish, not only the gouges. Green only when no grid
-    point is gouged, none is left above the tolerance and all of them were machined;
-    otherwise each problem with how much, how many and where."""
+def verdict(dm, finish=None):
+    """The report's headline: the finish, not only the gouges: ``(ok, text)``. OK only
+    when no grid point is gouged, none is left above the tolerance, all of them were
+    machined and (with ``finish``, the run's ``surface_finish`` record) every measured
+    strip is within the scallop limit and reached; otherwise each problem with how much,
+    how many and where."""
     st = dm.stats
     n = max(1, st["n_points"])
     problems = []
@@ -333,11 +335,70 @@ def _verdict(dm) -> str:
         problems.append(f"{100 * unmachined / n:.1f} % of the surface not machined "
                         f"({st['n_unmachined']} grid points untouched, {st['n_not_covered']} "
                         f"outside the stock): grey and dark blue in the map")
+    if finish:
+        if finish["max_scallop"] > finish["scallop_limit"]:
+            problems.append(f"scallop up to {finish['max_scallop']:.4g} above the limit "
+                            f"{finish['scallop_limit']:g} at (u, v) "
+                            f"{_rounded(finish['worst_uv'], TABLE_DECIMALS - 1)}")
+        for un in _as_list(finish.get("unreached")):
+            why = "; ".join(sorted(set(_short(b) for b in un.get("because", []))))
+            problems.append(f"{un['grid_points']} scallop grid points"
+                            + (f" of patch {un['patch']}" if un.get("patch") else "")
+                            + f" reached by no pass, u {_rounded(un['u'], 3)}, "
+                              f"v {_rounded(un['v'], 3)}" + (f" ({why})" if why else ""))
     if not problems:
-        return (f'<p class="ok">Finished: no grid point gouged beyond gouge_tolerance '
-                f'{dm.gouge_tolerance:g}, none left above tolerance {dm.tolerance:g}, all of the '
-                f'surface machined.</p>')
-    return '<p class="bad">' + html.escape("; ".join(problems)) + ".</p>"
+        return True, (f"Finished: no grid point gouged beyond gouge_tolerance "
+                      f"{dm.gouge_tolerance:g}, none left above tolerance {dm.tolerance:g}, "
+                      f"all of the surface machined"
+                      + (f", scallop within {finish['scallop_limit']:g}" if finish else "") + ".")
+    return False, "; ".join(problems) + "."
+
+
+def _as_list(x):
+    return [] if not x else (x if isinstance(x, list) else [x])
+
+
+def _short(reason: str) -> str:
+    """What a skipped pass's reason says after its place: ``...: the default posture
+    touches an obstacle (patch spout_0)`` -> ``the default posture touches ...``."""
+    return reason.rsplit(": ", 1)[-1]
+
+
+def _verdict_html(dm, finish=None) -> str:
+    ok, text = verdict(dm, finish)
+    return f'<p class="{"ok" if ok else "bad"}">' + html.escape(text) + "</p>"
+
+
+def _fig_left(dm, scallop_map, limit):
+    """Material left beside the limit: the simulation's (machined stock above the design,
+    along the normal) and the analytic scallop of the finish (the exact swept surfaces
+    of neighbouring passes), both over (u, v), one colour scale; grey: not reached."""
+    import matplotlib.pyplot as plt
+
+    nu, nv = dm.shape
+    uv = dm.uv.reshape(nu, nv, 2)
+    d = np.clip(dm.deviation.reshape(nu, nv), 0.0, None)
+    top = 2.0 * limit
+    fig, axs = plt.subplots(1, 2, figsize=(13, 5.2))
+    axs[0].set_facecolor("0.8")
+    im = axs[0].pcolormesh(uv[..., 1], uv[..., 0], np.ma.masked_invalid(d), cmap="viridis",
+                           vmin=0.0, vmax=top, shading="auto")
+    axs[0].set_title("simulation: stock left above the design")
+    suv, left = scallop_map
+    axs[1].set_facecolor("0.8")
+    ok = np.isfinite(left)
+    axs[1].scatter(suv[~ok, 1], suv[~ok, 0], c="0.5", s=4, marker="x", label="no pass reaches")
+    axs[1].scatter(suv[ok, 1], suv[ok, 0], c=left[ok], cmap="viridis", vmin=0.0, vmax=top, s=6)
+    axs[1].set_title(f"analytic scallop of the finish (limit {limit:g})")
+    if (~ok).any():
+        axs[1].legend(loc="upper right")
+    for ax in axs:
+        ax.set_xlabel("v")
+        ax.set_ylabel("u")
+        ax.set_xlim(float(uv[..., 1].min()), float(uv[..., 1].max()))
+        ax.set_ylim(float(uv[..., 0].min()), float(uv[..., 0].max()))
+    fig.colorbar(im, ax=axs, label=f"material left (clipped at {top:g})")
+    return _png(fig)
 
 
 def _rounded(values, decimals=TABLE_DECIMALS):
@@ -389,7 +450,7 @@ def _order_table(passes) -> list[str]:
 
 def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=None,
                  radius=None, title="camkit material-removal verification",
-                 progress=False, joints=None):
+                 progress=False, joints=None, finish=None, scallop_map=None):
     """Write ``report.html`` (+ ``machined.stl``, ``deviation.ply``) into ``out_dir``.
 
     Parameters
@@ -422,6 +483,12 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
     joints : dict, optional
         The machine program's rotary joints over time
         (:func:`camkit.report.verify_apt.joint_view`), drawn with the limits.
+    finish : dict, optional
+        The run's ``surface_finish`` record (of this patch): its scallop and what no
+        pass reaches join the headline.
+    scallop_map : ((k, 2), (k,)) ndarray pair, optional
+        The finish's measured grid points and material left (``inf``: unreached): the
+        material-left map beside the simulation's.
 
     Returns
     -------
@@ -458,7 +525,9 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
             atomic_write_bytes(out_dir / "machined.stl", mesh.export(file_type="stl"))
         bar.update()
     st = dm.stats
-    verdict = _verdict(dm)
+    headline = _verdict_html(dm, finish)
+    fig_left = (_fig_left(dm, scallop_map, finish["scallop_limit"])
+                if scallop_map is not None and finish and len(scallop_map[1]) else None)
     regions = "".join(
         f"<tr><td>{i + 1}</td><td>{r['n_points']}</td><td>{r['depth']:.5g}</td>"
         f"<td>{_rounded(r['point'])}</td><td>{_rounded(r['uv'])}</td>"
@@ -473,7 +542,7 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
     nested = [(k, v) for k, v in summary.items() if isinstance(v, (dict, list))]
     parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
              f"</title><style>{_CSS}</style></head><body>",
-             f"<h1>{html.escape(title)}</h1>", verdict,
+             f"<h1>{html.escape(title)}</h1>", headline,
              "<h2>Summary</h2>", _table(flat),
              "<h2>Deviation statistics (machined stock vs design, along the normal)</h2>",
              _table(list(st.items())),
@@ -489,6 +558,13 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
               "gouge.</p>"),
              "<h2>Deviation colour map</h2>",
              f"<img alt='deviation map' src='data:image/png;base64,{fig_map}'>",
+             *(["<h2>Material left: simulation and analytic scallop</h2>",
+                f"<img alt='material left' src='data:image/png;base64,{fig_left}'>",
+                "<p>Left: what the material-removal simulation leaves above the design "
+                "surface. Right: the scallop the finish measured between neighbouring "
+                "passes on their exact swept surfaces (grey crosses: no pass reaches the "
+                "point). Both on one scale, twice the scallop limit at the top.</p>"]
+               if fig_left else []),
              "<h2>Histogram</h2>",
              f"<img alt='histogram' src='data:image/png;base64,{fig_hist}'>",
              "<h2>Gouge regions (beyond gouge_tolerance)</h2>",
@@ -519,5 +595,27 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
     parts.append("<p>Files: machined.stl (simulated machined stock), deviation.ply "
                  "(design surface coloured by deviation).</p></body></html>")
     path = out_dir / "report.html"
+    atomic_write_text(path, "\n".join(parts))
+    return path
+
+
+def write_index(out_dir, title, entries, finish=None):
+    """``report.html`` of a multi-patch run: the finish over all patches and one line per
+    patch (``entries``: ``(name, relative link, verdict text)``) linking its report."""
+    rows = "".join(f"<tr><td><a href='{html.escape(link)}'>{html.escape(name)}</a></td>"
+                   f"<td>{html.escape(text)}</td></tr>" for name, link, text in entries)
+    head = ""
+    if finish:
+        head = _table([(k, v) for k, v in finish.items() if k not in ("patches", "unreached")])
+    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
+             f"</title><style>{_CSS}</style></head><body><h1>{html.escape(title)}</h1>",
+             "<h2>Finish over all patches</h2>", head,
+             "<h2>Patches</h2><table><tr><th>patch</th><th>verdict</th></tr>", rows, "</table>"]
+    if finish and finish.get("unreached"):
+        parts.append("<h2>Not reached</h2><pre>"
+                     + html.escape(json.dumps(finish["unreached"], indent=1, default=float))
+                     + "</pre>")
+    parts.append("</body></html>")
+    path = Path(out_dir) / "report.html"
     atomic_write_text(path, "\n".join(parts))
     return path

@@ -24,7 +24,7 @@ from camkit.removal.compare import DEFAULT_GRID, deviation_map
 from camkit.removal.mesh import to_trimesh
 from camkit.removal.simulate import machine
 from camkit.removal.stock import box_stock, offset_stock, stl_stock
-from camkit.report.html import write_report
+from camkit.report.html import verdict, write_index, write_report
 from camkit.toolpath.frames import PassCurve, tool_side_sign
 
 __all__ = ["verify_apt", "report_run", "make_stock", "simulate_and_compare",
@@ -290,19 +290,62 @@ def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=DE
         The ``verify.json`` content.
     """
     cfg = result.config
+    target = Path(out_dir or getattr(result, "out_dir", None) or cfg.output.dir)
+    target.mkdir(parents=True, exist_ok=True)
+    surfaces = tuple(getattr(result, "surfaces", ()) or (result.surface,))
+    if len(surfaces) == 1:
+        out = _report_surface(result, surfaces[0], list(result.passes), target, stock, margin,
+                              band, grid, progress, sim)
+    else:  # a multi-patch part: one report per patch, and an index
+        index, records = [], []
+        for surface in surfaces:
+            own = [p for p in result.passes if p.patch == surface.name]
+            sub = target / "patches" / surface.name
+            sub.mkdir(parents=True, exist_ok=True)
+            rec = _report_surface(result, surface, own, sub, stock, margin, band, grid, progress,
+                                  sim, near=_passes_near(surface, result.passes,
+                                                         float(cfg.cutter.radius)))
+            records.append(dict(rec, patch=surface.name))
+            index.append((surface.name, f"patches/{surface.name}/report.html", rec["verdict"]))
+        out = {"format": VERIFY_FORMAT, "source": "camkit run", "patches": records,
+               "max_gouge": max(r["max_gouge"] for r in records),
+               "max_excess": max(r["max_excess"] for r in records)}
+        write_index(target, f"camkit run: {getattr(cfg, 'name', '')}", index,
+                    (getattr(result, "summary", None) or {}).get("surface_finish"))
+    atomic_write_text(target / "verify.json", json.dumps(out, indent=1, default=float) + "\n")
+    return out
+
+
+def _passes_near(surface, passes, radius):
+    """The passes whose GOTOs come within the cutter's reach of ``surface`` (a
+    neighbour's pass near a shared edge cuts this patch too)."""
+    cp = np.asarray(surface.control_points, float).reshape(-1, 3)
+    lo, hi = cp.min(axis=0) - 2 * radius, cp.max(axis=0) + 2 * radius
+    return [p for p in passes
+            if np.any(np.all((p.tips >= lo) & (p.tips <= hi), axis=1))]
+
+
+def _report_surface(result, surface, passes_shown, target, stock, margin, band, grid,
+                    progress, sim, near=None):
+    """Simulate ``near`` (default: ``passes_shown``) on ``surface``'s stock, compare,
+    write ``report.html`` (showing ``passes_shown``), ``machined.stl`` and
+    ``deviation.ply`` into ``target``; returns the ``verify.json`` content."""
+    cfg = result.config
     radius, length = float(cfg.cutter.radius), float(cfg.cutter.length)
     gt, tol = float(cfg.operation.gouge_tolerance), float(cfg.operation.tolerance)
-    surface = result.surface
     side = tool_side_sign(surface, getattr(cfg.operation, "tool_side", "auto"))
     if band is None:
         band = comparison_band(tol, gt, radius)
     stock_m, stock_desc = make_stock(surface, side, stock, margin, radius)
-    passes = [(np.asarray(p.tips, float), np.asarray(p.axes, float)) for p in result.passes]
+    cut = passes_shown if near is None else near
+    passes = [(np.asarray(p.tips, float), np.asarray(p.axes, float)) for p in cut]
     sim_res, dmap = simulate_and_compare(surface, side, stock_m, passes, radius, length,
                                          band=band, gouge_tolerance=gt, tolerance=tol,
                                          grid=grid, progress=progress, **sim)
     views = []
-    for i, p in enumerate(result.passes):
+    all_passes = list(result.passes)
+    for p in passes_shown:
+        i = next(j for j, q in enumerate(all_passes) if q is p)
         r = p.result
         v = {"name": f"pass {i + 1}: {r.direction} = {r.at}", "tips": p.tips, "axes": p.axes,
              "reverse": bool(getattr(r, "reverse", False))}
@@ -335,13 +378,19 @@ def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=DE
            "worst": _worst_location(dmap, passes), "resolution": sim_res.resolution,
            "stats": st, "gouge_regions": dmap.gouge_regions[:MAX_JSON_REGIONS],
            "simulation": _sim_dict(sim_res)}
-    target = Path(out_dir or getattr(result, "out_dir", None) or cfg.output.dir)
-    target.mkdir(parents=True, exist_ok=True)
     summary = {k: v for k, v in out.items() if k not in ("stats", "gouge_regions")}
-    summary["passes"] = (getattr(result, "summary", None) or {}).get("passes", [])
+    run_summary = getattr(result, "summary", None) or {}
+    summary["passes"] = [q for q in run_summary.get("passes", [])
+                         if q.get("patch") in (None, surface.name)] or run_summary.get("passes", [])
+    finish = run_summary.get("surface_finish")
+    if finish and finish.get("patches"):
+        finish = next((f for f in finish["patches"] if f.get("patch") == surface.name), None)
     joints = joint_view(cfg, result.program) if getattr(result, "program", ()) else None
+    title = f"camkit run: {getattr(cfg, 'name', '')}"
+    if getattr(result, "surfaces", ()) and len(result.surfaces) > 1:
+        title += f", patch {surface.name}"
+    smap = (getattr(result, "scallop_maps", None) or {}).get(surface.name)
     write_report(target, surface, views, dmap, summary, machined=sim_res, radius=radius,
-                 title=f"camkit run: {getattr(cfg, 'name', '')}", progress=progress,
-                 joints=joints)
-    atomic_write_text(target / "verify.json", json.dumps(out, indent=1, default=float) + "\n")
+                 title=title, progress=progress, joints=joints, finish=finish, scallop_map=smap)
+    out["verdict"] = verdict(dmap, finish)[1]
     return out

@@ -16,12 +16,14 @@ limit (:func:`camkit.pipeline.plan`).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from camkit.toolpath.stepover import strip_width
 from camkit.verify.fitness import swept_deviation
 
-__all__ = ["initial_passes", "strip_scallop", "ALONG_SAMPLES", "ACROSS_SAMPLES",
+__all__ = ["initial_passes", "strip_scallop", "Strip", "ALONG_SAMPLES", "ACROSS_SAMPLES",
            "MAX_INITIAL_PASSES", "FIRST_GUESS_FRACTION"]
 
 #: Samples along each pass of the first guess, and along / across each measured strip.
@@ -91,15 +93,44 @@ def initial_passes(surface, direction, region, scallop, radius, lead, tilt, side
     return np.array(out)
 
 
+@dataclass(frozen=True, eq=False)
+class Strip:
+    """What :func:`strip_scallop` measured on one strip.
+
+    Attributes
+    ----------
+    scallop : float
+        The largest material left over the grid points some pass reaches (0 if none).
+    worst_uv : (float, float)
+        Where.
+    reached, points : int
+        Grid points some pass reaches, and all of them.
+    uv : (points, 2) ndarray
+        The grid points' surface parameters.
+    left : (points,) ndarray
+        Material left at each (``inf``: no pass reaches it).
+    """
+
+    scallop: float
+    worst_uv: tuple
+    reached: int
+    points: int
+    uv: np.ndarray
+    left: np.ndarray
+
+    @property
+    def missed_uv(self) -> np.ndarray:
+        """``(k, 2)``: the grid points no pass reaches."""
+        return self.uv[~np.isfinite(self.left)]
+
+
 def strip_scallop(surface, direction, side, radius, pa, pb, results):
     """Largest material left between two planned passes at ``pa < pb`` (or beside one:
     the strip from a region's edge to its first or last pass).
 
     ``results``: the passes' ``PassResult`` (motion and CLs), the along-range taken from
-    the first. Returns ``(scallop, uv of the worst point, grid points reached, grid
-    points, uv of the grid points not reached (k, 2))``; the scallop is the largest over
-    the points some pass reaches (0 where none does), the points no pass reaches are
-    counted and returned apart.
+    the first. Returns a :class:`Strip`: the scallop is the largest over the points some
+    pass reaches, the points no pass reaches are counted apart.
     """
     f = (np.arange(ACROSS_SAMPLES) + 1) / (ACROSS_SAMPLES + 1)
     p = pa + f * (pb - pa)
@@ -131,5 +162,5 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results):
     reached = np.isfinite(left)
     k = int(np.argmax(np.where(reached, left, -np.inf))) if reached.any() else 0
     worst = float(left[k]) if reached.any() else 0.0
-    missed = np.stack([u[~reached], v[~reached]], axis=1)
-    return worst, (float(u[k]), float(v[k])), int(np.count_nonzero(reached)), len(left), missed
+    return Strip(worst, (float(u[k]), float(v[k])), int(np.count_nonzero(reached)), len(left),
+                 np.stack([u, v], axis=1), left)
