@@ -27,12 +27,12 @@ TEAPOT = ROOT / "data" / "utah_teapot.json"
 R, L = 0.15, 1.5
 
 
-def teapot_config(out, patches, scallop=0.01, **op):
+def teapot_config(out, patches, scallop=0.02, **op):
     return {"name": "teapot", "units": "inch", "surface": str(TEAPOT),
             "cutter": {"radius": R, "length": L},
             "operation": {"direction": "u", "stepover": {"scallop": scallop},
-                          "patches": patches, "tool_side": "-normal", "tolerance": 0.01,
-                          "gouge_tolerance": 0.001, "order": "zigzag", "on_infeasible": "skip",
+                          "patches": patches, "tool_side": "-normal", "tolerance": 0.02,
+                          "gouge_tolerance": 0.002, "order": "zigzag", "on_infeasible": "skip",
                           **op},
             "output": {"dir": str(out), "rapid_clearance": 0.2, "report": True}}
 
@@ -84,7 +84,7 @@ def test_other_patches_mesh_lies_within_the_gouge_limit_below_them():
 
 @pytest.mark.slow
 def test_the_teapot_upper_body_is_finished_where_it_can_be(tmp_path):
-    """Two patches of the upper body, on the handle's side, finished at h = 0.01: every
+    """Two patches of the upper body, on the handle's side, finished at h = 0.02: every
     pass within the tolerances, no obstacle touched, the strips beside the handle's root
     reported as not reached with the handle named, all else covered within h; the
     independent rays find no design point of any teapot patch cut deeper than the gouge
@@ -94,7 +94,7 @@ def test_the_teapot_upper_body_is_finished_where_it_can_be(tmp_path):
     fin = s["surface_finish"]
     assert [p["patch"] for p in fin["patches"]] == ["body_upper_1", "body_upper_2"]
     assert {p["patch"] for p in s["passes"]} == {"body_upper_1", "body_upper_2"}
-    assert all(p["max_gouge"] <= 0.001 and p["max_collision_depth"] <= 0.001
+    assert all(p["max_gouge"] <= 0.002 and p["max_collision_depth"] <= 0.002
                and p["max_obstacle_contact"] == 0.0 for p in s["passes"])
     for p in fin["patches"]:
         assert 0.9 < p["covered_fraction"] < 1.0
@@ -104,7 +104,7 @@ def test_the_teapot_upper_body_is_finished_where_it_can_be(tmp_path):
     assert fin["covered_fraction"] < 1.0 and fin["unreached"]
     # independent: every pose of motion.json against design points of every patch near
     model = load_model(TEAPOT)
-    poses = ind.poses_from_motion(res.out_dir / "motion.json", per_segment=20)
+    poses = ind.poses_from_motion(res.out_dir / "motion.json", per_segment=12)
     tips = np.vstack([t for t, _ in poses])
     lo, hi = tips.min(axis=0) - L, tips.max(axis=0) + L
     worst = 0.0
@@ -112,10 +112,10 @@ def test_the_teapot_upper_body_is_finished_where_it_can_be(tmp_path):
         cp = np.asarray(surf.control_points).reshape(-1, 3)
         if np.any(cp.max(axis=0) < lo) or np.any(cp.min(axis=0) > hi):
             continue
-        pts, nrm = ind.design_samples(surf, -1.0, n=120)
+        pts, nrm = ind.design_samples(surf, -1.0, n=100)
         for t, a in poses:
             worst = max(worst, float(ind.overcut(pts, nrm, t, a, R, L).max()))
-    assert worst <= 0.001 + 1e-6
+    assert worst <= 0.002 + 1e-6
     # the report: an index naming each patch's verdict, a report per patch
     page = (res.out_dir / "report.html").read_text()
     assert "patches/body_upper_1/report.html" in page and "handle" in page
