@@ -1,51 +1,142 @@
-"""Whole-surface finishing of the paper's surface at a scallop height (iso-parametric).
+"""Whole-surface finishing of the paper's surface at a scallop height, against 3-axis.
 
 Run by hand::
 
-    python bench/whole_surface.py [--scallops 0.01,0.002]
+    python bench/whole_surface.py [--scallops 0.01,0.002] [--no-camkit] [--no-ocl]
 
-For each scallop height ``h``: passes of the first guess and after measuring, CLs, GOTOs,
-the largest measured scallop, the share reached, path length, cutting time at the feed,
-the largest gouge of the motions, and the wall time of ``camkit.run`` (no files).
+For each scallop height ``h``:
+
+- **camkit**, 5-axis flat-end (radius 0.3), iso-parametric: passes of the first guess and
+  after measuring, CLs, GOTOs, the largest measured scallop, the share reached, path
+  length, cutting time at the feed, the largest gouge, the wall time of ``camkit.run``;
+- **OpenCAMLib**, 3-axis ball-end of the same radius: drop-cutter (``PathDropCutter``)
+  on the surface's tessellation (chordal error a quarter of the gouge tolerance), parallel
+  passes along y at the step-over that leaves ``h`` on a plane,
+  ``s = 2 sqrt(2 R h - h^2)``, sampled every ``R / 10``; CLs (the ball's lowest points),
+  path length and the wall time of the drop-cutter;
+
+then both programs' ``toolpath.apt`` through ``camkit verify`` (material-removal
+simulation, offset stock; ``--cutter ball`` for OpenCAMLib's): the largest gouge, the
+largest material left and the share of the surface left above the tolerance.
 """
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import camkit  # noqa: E402
 
+SURFACE = ROOT / "data" / "paper_example.json"
+R, L = 0.3, 3.0
+TOL, GOUGE = 0.01, 0.001
 
-def config(h):
-    return {"name": f"paper-finish-{h:g}", "surface": str(ROOT / "data" / "paper_example.json"),
-            "cutter": {"radius": 0.3, "length": 3.0},
+
+def config(h, out):
+    return {"name": f"paper-finish-{h:g}", "surface": str(SURFACE),
+            "cutter": {"radius": R, "length": L},
             "operation": {"direction": "v", "stepover": {"scallop": h}, "cc_tolerance": 0.05,
-                          "tolerance": 0.01, "gouge_tolerance": 0.001},
-            "output": {"dir": "/tmp/camkit-whole-surface-unused"}}
+                          "tolerance": TOL, "gouge_tolerance": GOUGE},
+            "output": {"dir": str(out), "report": False}}
+
+
+def verify(apt, shape, out):
+    """``camkit verify`` on an APT file: its ``verify.json``."""
+    cmd = [sys.executable, "-m", "camkit", "verify", "--surface", str(SURFACE), "--apt", str(apt),
+           "--radius", str(R), "--length", str(L), "--cutter", shape, "--tolerance", str(TOL),
+           "--gouge-tolerance", str(GOUGE), "--out", str(out), "--quiet"]
+    subprocess.run(cmd, check=False)
+    return json.loads((Path(out) / "verify.json").read_text())
+
+
+def ocl_finish(h, out):
+    """3-axis ball-end parallel finishing by OpenCAMLib: ``(toolpath.apt, record)``."""
+    from opencamlib import ocl
+
+    from camkit.post.apt import write_apt
+
+    s = camkit.load_surface(SURFACE)
+    tess = s.tessellate(0.25 * GOUGE)
+    stl = ocl.STLSurf()
+    v = tess.vertices
+    for a, b, c in tess.faces:
+        stl.addTriangle(ocl.Triangle(ocl.Point(*v[a]), ocl.Point(*v[b]), ocl.Point(*v[c])))
+    step = 2.0 * math.sqrt(2.0 * R * h - h * h)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    xs = np.arange(lo[0], hi[0] + 0.5 * step, step)
+    t = time.perf_counter()
+    passes = []
+    for i, x in enumerate(xs):
+        y0, y1 = (lo[1], hi[1]) if i % 2 == 0 else (hi[1], lo[1])
+        path = ocl.Path()
+        path.append(ocl.Line(ocl.Point(x, y0, 0), ocl.Point(x, y1, 0)))
+        pdc = ocl.PathDropCutter()
+        pdc.setSTL(stl)
+        pdc.setCutter(ocl.BallCutter(2 * R, L))
+        pdc.setSampling(R / 10)
+        pdc.setZ(lo[2] - 2 * R)
+        pdc.setPath(path)
+        pdc.run()
+        pts = np.array([[p.x, p.y, p.z] for p in pdc.getCLPoints()])
+        passes.append((pts, np.tile([0.0, 0.0, 1.0], (len(pts), 1))))
+    dt = time.perf_counter() - t
+    apt = Path(out) / "toolpath.apt"
+    write_apt(apt, f"ocl-ball-{h:g}", "mm", 2 * R, passes, 1000.0, 2 * R)
+    length = sum(float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) for p, _ in passes)
+    return apt, {"passes": len(passes), "cls": sum(len(p) for p, _ in passes), "step": step,
+                 "path_length": length, "seconds": dt, "triangles": len(tess.faces)}
+
+
+def _row(name, h, passes, cls, length, seconds, ver, extra=""):
+    st = ver.get("stats", {})
+    n = max(1, st.get("n_points", 1))
+    left = st.get("excess_points", 0) + st.get("n_excess_beyond_band", 0)
+    un = st.get("n_unmachined", 0) + st.get("n_not_covered", 0)
+    print(f"| {name} | {h:g} | {passes} | {cls} | {length:.1f} | {seconds:.1f} | "
+          f"{ver['max_gouge']:.2e} | {ver['max_excess']:.3g} | {100 * left / n:.1f} % | "
+          f"{100 * un / n:.1f} % |{extra}", flush=True)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scallops", default="0.01,0.002")
+    ap.add_argument("--no-camkit", action="store_true")
+    ap.add_argument("--no-ocl", action="store_true")
     args = ap.parse_args(argv)
-    print("| h | passes (first guess) | passes | CLs | GOTOs | max scallop | reached | path length | "
-          "cutting time s | max gouge | run s |")
+    print("| program | h | passes | CLs | path length | s | verify: max gouge | max left | "
+          "left > tol | not machined | notes |")
     print("|" + " --- |" * 11)
     for h in (float(x) for x in args.scallops.split(",")):
-        t = time.perf_counter()
-        res = camkit.run(config(h), write=False)
-        dt = time.perf_counter() - t
-        f = res.summary["surface_finish"]
-        p = res.summary["passes"]
-        print(f"| {h:g} | {f['first_guess_passes']} | {f['passes']} | {sum(q['n_cl'] for q in p)} | "
-              f"{sum(q['apt']['n_goto'] for q in p)} | {f['max_scallop']:.4g} | "
-              f"{100 * f['covered_fraction']:.0f} % | {f['path_length']:.1f} | {f['cutting_time_s']:.1f} | "
-              f"{max(q['max_gouge'] for q in p):.2e} | {dt:.0f} |", flush=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            tmp = Path(tmp)
+            if not args.no_camkit:
+                t = time.perf_counter()
+                res = camkit.run(config(h, tmp / "camkit"))
+                dt = time.perf_counter() - t
+                f = res.summary["surface_finish"]
+                p = res.summary["passes"]
+                ver = verify(tmp / "camkit" / "toolpath.apt", "flat_end", tmp / "v1")
+                _row("camkit 5-axis flat-end", h, f["passes"], sum(q["n_cl"] for q in p),
+                     f["path_length"], dt, ver,
+                     f" first guess {f['first_guess_passes']}, measured scallop "
+                     f"{f['max_scallop']:.4g}, reached {100 * f['covered_fraction']:.0f} % |")
+            if not args.no_ocl:
+                (tmp / "ocl").mkdir()
+                apt, rec = ocl_finish(h, tmp / "ocl")
+                ver = verify(apt, "ball", tmp / "v2")
+                _row("OpenCAMLib 3-axis ball", h, rec["passes"], rec["cls"], rec["path_length"],
+                     rec["seconds"], ver, f" step-over {rec['step']:.4g}, "
+                     f"{rec['triangles']} triangles |")
 
 
 if __name__ == "__main__":

@@ -91,6 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="cutter radius")
     ver.add_argument("--length", required=True, type=float, metavar="L",
                      help="cutter length")
+    ver.add_argument("--cutter", default="flat_end", choices=("flat_end", "ball"),
+                     help="cutter shape (default flat_end; ball: the GOTO point is the "
+                          "ball's lowest point, as 3-axis CAM such as OpenCAMLib writes it)")
     ver.add_argument("--stock", default="offset", metavar="box|offset|FILE.stl",
                      help="stock: the part offset by --margin (default), the surface's "
                           "bounding box grown by --margin, or a closed STL solid")
@@ -184,7 +187,7 @@ def _cmd_verify(args, state: _State) -> int:
     res = verify_apt(args.surface, args.apt, args.radius, args.length, stock=args.stock,
                      out_dir=args.out, gouge_tolerance=args.gouge_tolerance,
                      tolerance=args.tolerance, margin=args.margin, band=args.band,
-                     progress=not args.quiet)
+                     progress=not args.quiet, shape=args.cutter)
     if not args.quiet:
         worst = res.get("worst")
         where = (f", deepest {worst['depth']:.4g} at "

@@ -213,3 +213,34 @@ def test_tiles_give_the_same_machined_stock(paper_run, clean_sim):
     # manifold3d 4 re-triangulates seams of a union, so the tiles agree to its float
     # noise (1.3e-8 seen), far below the comparison's resolution (~6e-4)
     assert np.nanmax(np.abs(dm2.deviation - dm1.deviation)) < TILE_AGREEMENT
+
+
+def test_a_ball_end_leaves_the_analytic_scallop_on_a_plane():
+    """Two parallel ball-end passes on a plane, tips (the ball's lowest points) on it,
+    ``s`` apart: the machined stock between them stands ``R - sqrt(R^2 - (s/2)^2)`` high
+    (within the slab's facet error), and no point is cut below the plane."""
+    from camkit.removal.compare import deviation_map
+    from camkit.removal.mesh import to_trimesh
+    from camkit.removal.simulate import machine
+    from camkit.removal.stock import offset_stock
+
+    plane = camkit.load_surface({"name": "plane", "type": "bezier", "degree": [1, 1],
+                                 "control_points": [[[0, 0, 0], [0, 1, 0]], [[1, 0, 0], [1, 1, 0]]]})
+    R, s = 0.3, 0.3
+    y = np.linspace(-0.2, 1.2, 50)
+    passes = [np.stack([np.full_like(y, x), y, np.zeros_like(y)], axis=1) for x in (0.35, 0.35 + s)]
+    up = np.tile([0.0, 0.0, 1.0], (len(y), 1))
+    stock = offset_stock(plane, 1.0, 0.1)
+    sim = machine(stock, passes, [up, up], R, 2.0, surface=plane, band=0.1, shape="ball")
+    dm = deviation_map(sim.mesh, plane, 1.0, n=(121, 41), band=0.1, gouge_tolerance=0.001,
+                       tolerance=0.01, stock_mesh=to_trimesh(stock))
+    uv = dm.uv.reshape(121, 41, 2)
+    d = dm.deviation.reshape(121, 41)
+    mid = np.argmin(np.abs(uv[:, 0, 0] - (0.35 + s / 2)))
+    exact = R - np.sqrt(R ** 2 - (s / 2) ** 2)                        # 0.0402
+    got = np.nanmax(d[mid, 5:-5])
+    assert got == pytest.approx(exact, abs=sim.facet_error + 1e-3)
+    # under each pass the ball touches the plane: nothing left, nothing gouged
+    on = np.argmin(np.abs(uv[:, 0, 0] - 0.35))
+    assert np.nanmax(np.abs(d[on, 5:-5])) <= sim.facet_error + 1e-3
+    assert np.nanmin(d) >= -sim.facet_error - 1e-9

@@ -59,6 +59,9 @@ __all__ = ["SimulationResult", "machine", "cutter_slab_points", "coarsen_poses",
 
 #: Facets per circle of the cutter polygon.
 DEFAULT_SEGMENTS = 64
+#: Rings of a ball-end cutter's lower hemisphere in its slab (:func:`cutter_slab_points`):
+#: with 64 segments the slab is at most 5.2e-4 r beyond the ball (its pole).
+BALL_LATITUDES = 24
 #: Default ``coarsen_tol`` of :func:`machine`, as a fraction of the cutter radius: 0.3 um
 #: per mm of radius, a quarter of the facet error at ``DEFAULT_SEGMENTS``, so merging
 #: poses costs little resolution.
@@ -156,21 +159,41 @@ def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def cutter_slab_points(tips, axes, radius, reach, segments=DEFAULT_SEGMENTS):
-    """Vertices ``(n, 2*segments, 3)`` of the circumscribed cutter slab at each pose:
-    the bottom polygon at the tip and the top polygon ``reach`` (scalar or ``(n,)``)
-    up the axis."""
+def cutter_slab_points(tips, axes, radius, reach, segments=DEFAULT_SEGMENTS, shape="flat_end"):
+    """Vertices ``(n, k, 3)`` of the circumscribed cutter slab at each pose.
+
+    ``flat_end`` (``k = 2 segments``): the bottom polygon at the tip and the top polygon
+    ``reach`` (scalar or ``(n,)``) up the axis. ``ball`` (the tip is the ball's lowest
+    point, its centre ``radius`` up the axis, as OpenCAMLib's CL points): the bottom
+    pole and ``BALL_LATITUDES`` rings of the lower hemisphere on a sphere of radius
+    ``r / (cos(pi / segments) cos(pi / (4 BALL_LATITUDES)))``, whose hull contains the
+    ball, then the top polygon. Only the vertices: their hull is the slab.
+    """
     tips = np.asarray(tips, float)
     axes = _unit(np.asarray(axes, float))
     e1, e2 = axis_frames(axes)
     theta = 2.0 * np.pi * (np.arange(segments) + 0.5) / segments
     rr = radius / math.cos(math.pi / segments)
-    ring = rr * (np.cos(theta)[None, :, None] * e1[:, None, :]
-                 + np.sin(theta)[None, :, None] * e2[:, None, :])
-    bottom = tips[:, None, :] + ring
+    unit = (np.cos(theta)[None, :, None] * e1[:, None, :]
+            + np.sin(theta)[None, :, None] * e2[:, None, :])
     reach = np.broadcast_to(np.asarray(reach, float), (len(tips),))
-    top = bottom + reach[:, None, None] * axes[:, None, :]
-    return np.concatenate([bottom, top], axis=1)
+    if shape == "flat_end":
+        bottom = tips[:, None, :] + rr * unit
+        top = bottom + reach[:, None, None] * axes[:, None, :]
+        return np.concatenate([bottom, top], axis=1)
+    if shape != "ball":
+        raise ValueError(f"unknown cutter shape {shape!r}; one of 'flat_end', 'ball'")
+    step = 0.5 * math.pi / BALL_LATITUDES
+    big = rr / math.cos(0.5 * step)
+    centre = tips + radius * axes
+    parts = [(centre - big * axes)[:, None, :]]
+    for k in range(1, BALL_LATITUDES + 1):
+        polar = k * step  # from the bottom pole
+        parts.append(centre[:, None, :] - big * math.cos(polar) * axes[:, None, :]
+                     + big * math.sin(polar) * unit)
+    parts.append(tips[:, None, :] + np.maximum(reach, radius)[:, None, None] * axes[:, None, :]
+                 + rr * unit)
+    return np.concatenate(parts, axis=1)
 
 
 def _slerp(a, b, s):
@@ -314,8 +337,9 @@ def _tile_job(args):
 
 def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
             segments=DEFAULT_SEGMENTS, reach=None, coarsen_tol=None, tiles=None,
-            processes=None, progress=False, label="simulate"):
-    """Cut ``stock`` with a flat-end cutter moving through the poses.
+            processes=None, progress=False, label="simulate", shape="flat_end"):
+    """Cut ``stock`` with a flat-end (or ball-end, ``shape``) cutter moving through the
+    poses.
 
     Parameters
     ----------
@@ -349,6 +373,9 @@ def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
         Progress on stderr.
     label : str, optional
         Prefix of the progress lines.
+    shape : str, optional
+        ``flat_end`` (default) or ``ball`` (the tip is the lowest point of the ball, as
+        OpenCAMLib writes its CL points): :func:`cutter_slab_points`.
 
     Returns
     -------
@@ -395,7 +422,7 @@ def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
     # 2. hull point sets (one per consecutive pair; a single pose is its own slab)
     pts_list, sagitta = [], 0.0
     for (t, a), rch in zip(kept, reaches, strict=True):
-        pts = cutter_slab_points(t, a, radius, rch, segments)
+        pts = cutter_slab_points(t, a, radius, rch, segments, shape)
         if len(t) == 1:
             pts_list.append(pts[0])
             continue
@@ -404,7 +431,9 @@ def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
         sagitta = max(sagitta, float(max(radius, rch.max()) * np.max(dphi) ** 2 / 8.0))
         pair = np.concatenate([pts[:-1], pts[1:]], axis=1)
         pts_list.extend(pair)
-    pts_all = np.asarray(pts_list) if pts_list else np.zeros((0, 2 * segments, 3))
+    width = cutter_slab_points(np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]), radius, radius,
+                               segments, shape).shape[1]
+    pts_all = np.asarray(pts_list) if pts_list else np.zeros((0, width, 3))
     hmin, hmax = pts_all.min(axis=1), pts_all.max(axis=1)
     hit = np.all(hmax >= lo, axis=1) & np.all(hmin <= hi, axis=1)
     n_culled = int(np.count_nonzero(~hit))
@@ -462,6 +491,9 @@ def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
     v, f = manifold_arrays(machined)
     t4 = time.perf_counter()
     facet = radius * (1.0 / math.cos(math.pi / segments) - 1.0)
+    if shape == "ball":  # the slab's sphere is larger still (cutter_slab_points)
+        facet = radius * (1.0 / (math.cos(math.pi / segments)
+                                 * math.cos(0.25 * math.pi / BALL_LATITUDES)) - 1.0)
     reach_max = float(max((float(r.max()) for r in reaches if len(r)), default=0.0))
     return SimulationResult(
         machined=machined, vertices=v, faces=f, n_poses=n_poses, n_hulls=n_hulls,
