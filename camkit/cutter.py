@@ -123,8 +123,8 @@ class FlatEndCutter:
     def depth_inside(self, local):
         """How deep points ``local (..., 3)`` (cutter frame) lie inside the tool solid:
         ``(...,)``, positive inside the cutter or the holder, the distance to the nearest
-        face of the part they are in (a lower bound of the distance to the boundary for
-        the frustum's slanted side, measured across the axis)."""
+        face of the part they are in (for the frustum's slanted side measured across the
+        axis: at least the true distance to it; the sign is exact)."""
         local = np.asarray(local, dtype=float)
         rho = np.hypot(local[..., 0], local[..., 1])
         z = local[..., 2]

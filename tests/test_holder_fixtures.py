@@ -252,3 +252,37 @@ def test_an_open_fixture_mesh_is_refused(tmp_path):
     open_mesh.export(p)
     with pytest.raises(InputError, match=r"key 'fixtures\[0\]'.*not a closed mesh"):
         load_fixtures([p], source="job.yaml")
+
+
+def test_a_tool_inside_a_fixture_is_a_contact(tmp_path):
+    """Review: a closed block around the whole tool crosses none of its triangles, so FCL
+    alone sees no contact; the inside test does (depth at least the cutter radius)."""
+    fx = load_fixtures([clamp(tmp_path, [-2, -2, -1], [2, 2, 4], "block.stl")])
+    v = build_verifier(plane(), FlatEndCutter(R, 2.0), Limits(0.01, 0.001), "+normal", fx)
+    got = v.check_matrices(np.eye(4)[None]).obstacle[0]
+    assert got >= R
+
+
+def test_a_link_through_a_plate_is_rerouted_or_refused(tmp_path):
+    """Review: the links and rapids were checked against the part only. A plate over a
+    plane, out of reach of the passes' short stick-out but in the way of the axial
+    retract to the rapid clearance: the independent box test finds no non-cutting pose
+    inside it, or the run says which route touches it."""
+    surf = tmp_path / "plane.json"
+    surf.write_text(json.dumps({"name": "plane", "type": "bezier", "degree": [1, 1],
+                                "control_points": [[[-1, -1, 0], [-1, 1, 0]],
+                                                   [[1, -1, 0], [1, 1, 0]]]}))
+    lo, hi = [-2.0, 0.6, 1.0], [2.0, 2.0, 1.05]
+    path = clamp(tmp_path, lo, hi)
+    cfg = {"name": "plate", "surface": str(surf), "cutter": {"radius": R, "length": 0.3},
+           "fixtures": [str(path)],
+           "operation": {"direction": "v", "passes": [0.3, 0.7], "workers": 1},
+           "output": {"dir": str(tmp_path / "out"), "rapid_clearance": 2.0}}
+    try:
+        res = camkit.run(cfg)
+    except InfeasibleError as e:
+        assert "touches an obstacle" in str(e)
+        return
+    tips, axes = non_cutting_poses(res.out_dir / "toolpath.apt")
+    assert box_intrusion(tips, axes / np.linalg.norm(axes, axis=1, keepdims=True),
+                         R, 0.3, lo, hi) <= 0.0

@@ -134,7 +134,9 @@ def check_rapids(passes, machine: Machine, model: str, verifier, limits: Limits,
             if depth > limits.gouge:
                 raise InfeasibleError(
                     f"the rapid from pass {i} to pass {i + 1} in toolpath.ngc, as the machine "
-                    f"moves it ({model} interpolation), would cut into the part by {depth:.4g} "
+                    f"moves it ({model} interpolation), would "
+                    + ("touch an obstacle (a fixture or another patch) " if np.isinf(depth)
+                       else f"cut into the part by {depth:.4g} ") +
                     f"(at {100 * at:.0f}% of the move); raise output.rapid_clearance")
     return {"moves": moves, "samples": samples, "max_intrusion": worst}
 

@@ -199,7 +199,8 @@ def _choose(checker, name, candidates, chain_of):
         if depth <= checker.limits.gouge:
             checker.worst = max(checker.worst, depth)
             return Route(kind, pts, axes)
-        tried.append(f"{kind} cuts in by {depth:.4g} (move {move + 1}, at {100 * at:.0f}%)")
+        what = "touches an obstacle" if np.isinf(depth) else f"cuts in by {depth:.4g}"
+        tried.append(f"{kind} {what} (move {move + 1}, at {100 * at:.0f}%)")
     raise InfeasibleError(f"the {name} in toolpath.apt: no route is clear of the part ("
                           + "; ".join(tried) + "); change output.rapid_clearance or the pass")
 

@@ -130,13 +130,20 @@ class Obstacles:
         All meshes' triangles together.
     owner : (m,) int ndarray
         The mesh (index into ``names``) of each face.
+    closed : tuple of bool
+        Per mesh: a closed solid (a fixture; default none). A tool part wholly inside
+        one crosses none of its triangles, so FCL sees no contact: :meth:`depth` also
+        tests a point of each part for being inside.
     """
 
     names: tuple[str, ...]
     vertices: np.ndarray
     faces: np.ndarray
     owner: np.ndarray
+    #: per mesh: is it a closed solid (a fixture), whose inside is tested too
+    closed: tuple[bool, ...] = ()
     _bvh: fcl.CollisionObject | None = field(init=False, repr=False, default=None)
+    _solids: list | None = field(init=False, repr=False, default=None)
 
     def _target(self) -> fcl.CollisionObject:
         if self._bvh is None:
@@ -191,7 +198,38 @@ class Obstacles:
                 for d, p in found:
                     if p is not None and d > depth[k]:
                         depth[k], point[k] = d, p
+        if any(self.closed):  # a part wholly inside a fixture touches no triangle of it
+            for r0, z0, r1, z1 in parts:
+                clear = np.flatnonzero(depth == 0.0)
+                if clear.size == 0:
+                    break
+                mid = m[clear, :3, 3] + 0.5 * (z0 + z1) * m[clear, :3, 2]
+                inside = self._inside(mid)
+                # depth at least the part's radius: no face is nearer than that to its axis
+                depth[clear[inside]] = min(r0, r1)
+                point[clear[inside]] = mid[inside]
         return depth, point
+
+    def _inside(self, points) -> np.ndarray:
+        """Which of ``points (k, 3)`` lie inside a closed obstacle (trimesh's ray-parity
+        test, per closed mesh): ``(k,)`` bool."""
+        if self._solids is None:
+            import trimesh
+
+            solids = []
+            for i, is_closed in enumerate(self.closed):
+                if is_closed:
+                    f = self.faces[self.owner == i]
+                    used, inv = np.unique(f, return_inverse=True)
+                    solids.append(trimesh.Trimesh(self.vertices[used], inv.reshape(-1, 3),
+                                                  process=False))
+            object.__setattr__(self, "_solids", solids)
+        out = np.zeros(len(points), dtype=bool)
+        for mesh in self._solids:
+            todo = np.flatnonzero(~out)
+            if todo.size:
+                out[todo] = mesh.contains(points[todo])
+        return out
 
     def _swept_pieces(self, start, end, cutter, grow, todo):
         """Per pose pair ``todo``: the wedges' hulls at both poses that meet an obstacle,
@@ -296,7 +334,8 @@ def load_fixtures(paths, source: str = "", key: str = "fixtures") -> Obstacles |
         names.append(Path(p).name)
         offset += len(v)
     return Obstacles(tuple(names), np.concatenate(verts),
-                    np.concatenate(faces).astype(np.int32), np.concatenate(owner))
+                     np.concatenate(faces).astype(np.int32), np.concatenate(owner),
+                     (True,) * len(names))
 
 
 def merge_obstacles(*parts) -> Obstacles | None:
@@ -310,7 +349,8 @@ def merge_obstacles(*parts) -> Obstacles | None:
                      np.concatenate([p.vertices for p in parts]),
                      np.concatenate([p.faces + o for p, o in zip(parts, offsets, strict=True)]
                                     ).astype(np.int32),
-                     np.concatenate([p.owner + o for p, o in zip(parts, owners, strict=True)]))
+                     np.concatenate([p.owner + o for p, o in zip(parts, owners, strict=True)]),
+                     sum((tuple(p.closed) or (False,) * len(p.names) for p in parts), ()))
 
 
 def _faces_near(vertices, faces, tree, reach):

@@ -178,12 +178,13 @@ class Verifier:
         samples : int
             Poses checked (refinements included).
         depth : float
-            Deepest gouge or collision.
+            Deepest gouge or collision; ``inf`` where the tool touches an obstacle.
         at : float
             Move parameter of the deepest pose.
         """
         x, checks, _ = self.near(tips, reach).check_poses(pose_at, s, limits, prove_clear=True)
         depth = np.maximum(checks.gouge, checks.collision)
+        depth = np.where(checks.obstacle > 0.0, np.inf, depth)  # an obstacle: never admissible
         k = int(np.argmax(depth))
         return len(x), float(depth[k]), float(x[k])
 
