@@ -6,7 +6,8 @@ Run by hand::
 
 For each scallop height ``h``:
 
-- **camkit**, 5-axis flat-end (radius 0.3), iso-parametric: passes of the first guess and
+- **camkit**, 5-axis flat-end (radius 0.3), iso-parametric, tolerance ``min(0.01, h)``
+  (a pass may leave its tolerance along itself): passes of the first guess and
   after measuring, CLs, GOTOs, the largest measured scallop, the share reached, path
   length, cutting time at the feed, the largest gouge, the wall time of ``camkit.run``;
 - **OpenCAMLib**, 3-axis ball-end of the same radius: drop-cutter (``PathDropCutter``)
@@ -16,8 +17,9 @@ For each scallop height ``h``:
   path length and the wall time of the drop-cutter;
 
 then both programs' ``toolpath.apt`` through ``camkit verify`` (material-removal
-simulation, offset stock; ``--cutter ball`` for OpenCAMLib's): the largest gouge, the
-largest material left and the share of the surface left above the tolerance.
+simulation, offset stock; ``--cutter ball`` for OpenCAMLib's; tolerance ``min(0.01, h)``):
+the largest gouge, the largest material left and the share of the surface left above
+the tolerance.
 """
 from __future__ import annotations
 
@@ -46,14 +48,14 @@ def config(h, out):
     return {"name": f"paper-finish-{h:g}", "surface": str(SURFACE),
             "cutter": {"radius": R, "length": L},
             "operation": {"direction": "v", "stepover": {"scallop": h}, "cc_tolerance": 0.05,
-                          "tolerance": TOL, "gouge_tolerance": GOUGE},
+                          "tolerance": min(TOL, h), "gouge_tolerance": min(GOUGE, h)},
             "output": {"dir": str(out), "report": False}}
 
 
-def verify(apt, shape, out):
+def verify(apt, shape, out, tol):
     """``camkit verify`` on an APT file: its ``verify.json``."""
     cmd = [sys.executable, "-m", "camkit", "verify", "--surface", str(SURFACE), "--apt", str(apt),
-           "--radius", str(R), "--length", str(L), "--cutter", shape, "--tolerance", str(TOL),
+           "--radius", str(R), "--length", str(L), "--cutter", shape, "--tolerance", str(tol),
            "--gouge-tolerance", str(GOUGE), "--out", str(out), "--quiet"]
     subprocess.run(cmd, check=False)
     return json.loads((Path(out) / "verify.json").read_text())
@@ -125,7 +127,7 @@ def main(argv=None):
                 dt = time.perf_counter() - t
                 f = res.summary["surface_finish"]
                 p = res.summary["passes"]
-                ver = verify(tmp / "camkit" / "toolpath.apt", "flat_end", tmp / "v1")
+                ver = verify(tmp / "camkit" / "toolpath.apt", "flat_end", tmp / "v1", min(TOL, h))
                 _row("camkit 5-axis flat-end", h, f["passes"], sum(q["n_cl"] for q in p),
                      f["path_length"], dt, ver,
                      f" first guess {f['first_guess_passes']}, measured scallop "
@@ -133,7 +135,7 @@ def main(argv=None):
             if not args.no_ocl:
                 (tmp / "ocl").mkdir()
                 apt, rec = ocl_finish(h, tmp / "ocl")
-                ver = verify(apt, "ball", tmp / "v2")
+                ver = verify(apt, "ball", tmp / "v2", min(TOL, h))
                 _row("OpenCAMLib 3-axis ball", h, rec["passes"], rec["cls"], rec["path_length"],
                      rec["seconds"], ver, f" step-over {rec['step']:.4g}, "
                      f"{rec['triangles']} triangles |")

@@ -6,7 +6,7 @@ The ``exit_code`` is the process exit status the CLI uses (documented in the REA
 """
 from __future__ import annotations
 
-__all__ = ["CamkitError", "InputError", "InfeasibleError", "MotionError"]
+__all__ = ["CamkitError", "InputError", "InfeasibleError", "DegenerateError", "MotionError"]
 
 
 class CamkitError(Exception):
@@ -50,6 +50,12 @@ class InfeasibleError(CamkitError):
     """The geometry cannot be machined safely (no gouge-free, collision-free posture)."""
 
     exit_code = 3
+
+
+class DegenerateError(InfeasibleError):
+    """A pass on which the cutting direction is undefined (it runs along a pole or a
+    collapsed edge, or through a cusp). A whole-surface finish skips such a pass with a
+    note (its strip is measured with the passes beside it), whatever ``on_infeasible``."""
 
 
 class MotionError(CamkitError):

@@ -26,7 +26,7 @@ import numpy as np
 
 from camkit import __version__
 from camkit.cutter import FlatEndCutter, Holder
-from camkit.errors import InfeasibleError, InputError
+from camkit.errors import DegenerateError, InfeasibleError, InputError
 from camkit.geometry.surface import Surface
 from camkit.io.atomic import atomic_output_dir
 from camkit.io.motion_file import CutterLocation, PassRecord, write_motion
@@ -60,6 +60,8 @@ APT_CHECK_SAMPLES = 2
 #: region) a pass is inserted into.
 MAX_FINISH_ROUNDS = 8
 MIN_PASS_GAP = 1e-6
+#: A strip counts as wholly reached when the reached area is within this relative share.
+AREA_REL = 1e-9
 #: A strip over its scallop is split into at most this many (an unreached strip too).
 MAX_SPLIT = 4
 
@@ -311,7 +313,9 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False):
         res = plan_pass(curve, band, ctx.settings, ctx.interpolation,
                         progress=(lambda m: _say(progress, m)) if progress else None)
     except InfeasibleError as e:
-        if op.on_infeasible != "skip":
+        # a whole-surface finish skips a degenerate pass (a pole) with a note: the strip
+        # beside it is measured with the passes around it
+        if op.on_infeasible != "skip" and not (op.stepover and isinstance(e, DegenerateError)):
             raise
         _say(progress, f"skipped: {e}")
         times["plan"] = time.perf_counter() - t
@@ -508,10 +512,11 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
                                               a.result.at, b.result.at, [a.result, b.result])
             wide = b.result.at - a.result.at > MIN_PASS_GAP * span
             st = measured[key]
-            if (st.scallop > h or st.reached < st.points) and wide:
+            whole = st.reached >= st.points * (1.0 - AREA_REL)
+            if (st.scallop > h or not whole) and wide:
                 # the scallop grows as the square of the spacing: k strips of a k-th each
                 # (a strip not wholly reached as if its scallop were MAX_SPLIT^2 h)
-                got = st.scallop if st.reached == st.points else np.inf
+                got = st.scallop if whole else np.inf
                 k = int(np.ceil(np.sqrt(min(got, MAX_SPLIT ** 2 * h) / h)))
                 k = max(2, k)
                 inserts += list(a.result.at + (b.result.at - a.result.at) * np.arange(1, k) / k)
@@ -534,16 +539,20 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     worst = max(strips, key=lambda s_: s_.scallop) if strips else None
     reached, total = sum(s_.reached for s_ in strips), sum(s_.points for s_ in strips)
     missed = np.concatenate([s_.missed_uv for s_ in strips]) if strips else np.zeros((0, 2))
+
     length = float(sum(np.linalg.norm(np.diff(o.tips, axis=0), axis=1).sum() for o in outcomes))
     return outcomes, skipped, {
         "max_scallop": worst.scallop if worst else 0.0, "scallop_limit": h,
-        "covered_fraction": reached / total if total else 1.0,
-        "unreached": _unreached(missed, skipped),
+        "covered_fraction": (reached / total if total else 1.0) if outcomes else 0.0,
+        "unreached": (_unreached(missed, skipped) if outcomes else  # every pass skipped
+                      {"grid_points": None, "u": list(region[0]), "v": list(region[1]),
+                       "because": [s_["reason"] for s_ in skipped]}),
+        "pass_ends_not_measured": max((s_.end_trim for s_ in strips), default=0.0),
         "passes": len(outcomes), "first_guess_passes": int(len(first)), "plans": plans,
         "order": op.order,
         "path_length": length, "cutting_time_s": 60.0 * length / config.output.feedrate,
-        "worst_uv": list(worst.worst_uv) if worst else [np.nan, np.nan],
-        "patch": ctx.surface.name, "grid_points": int(total)}, strips
+        "worst_uv": list(worst.worst_uv) if worst and worst.worst_uv else None,
+        "patch": ctx.surface.name, "area": float(total)}, strips
 
 
 def _scallop_map(strips):
@@ -572,13 +581,15 @@ def _merge_finish(records):
         return records[0]
     out = dict(records[0])
     worst = max(records, key=lambda r: r["max_scallop"])
-    reached = sum(r["covered_fraction"] * r["grid_points"] for r in records)
-    total = sum(r["grid_points"] for r in records)
+    reached = sum(r["covered_fraction"] * r["area"] for r in records)
+    total = sum(r["area"] for r in records)
     out.update({k: sum(r[k] for r in records) for k in
                 ("passes", "first_guess_passes", "plans", "path_length", "cutting_time_s",
-                 "grid_points")})
+                 "area")})
+    out["pass_ends_not_measured"] = max(r["pass_ends_not_measured"] for r in records)
+    covered = reached / total if total else 0.0
     out.update(max_scallop=worst["max_scallop"], worst_uv=worst["worst_uv"],
-               worst_patch=worst["patch"], covered_fraction=reached / total if total else 1.0,
+               worst_patch=worst["patch"], covered_fraction=covered,
                unreached=[dict(r["unreached"], patch=r["patch"]) for r in records
                           if r["unreached"]] or None, patches=records)
     return out

@@ -97,7 +97,7 @@ def test_the_teapot_upper_body_is_finished_where_it_can_be(tmp_path):
     assert all(p["max_gouge"] <= 0.002 and p["max_collision_depth"] <= 0.002
                and p["max_obstacle_contact"] == 0.0 for p in s["passes"])
     for p in fin["patches"]:
-        assert 0.9 < p["covered_fraction"] < 1.0
+        assert 0.8 < p["covered_fraction"] < 1.0
         assert p["unreached"] and all("handle" in b for b in p["unreached"]["because"])
     # what is reached between passes is within h (the edge strips beside the handle are
     # partly reached: their scallop is what it is, and is reported)

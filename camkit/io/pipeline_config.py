@@ -472,6 +472,12 @@ def _build(data, ctx: Ctx, base_dir: Path, out_dir, stem: str,
     if operation.stepover is not None and operation.stepover >= cutter.radius:
         raise ctx.error("operation.stepover.scallop",
                         f"{operation.stepover:g} is not below the cutter radius {cutter.radius:g}")
+    if operation.stepover is not None and operation.stepover < operation.tolerance:
+        raise ctx.error("operation.stepover.scallop",
+                        f"{operation.stepover:g} is below operation.tolerance "
+                        f"{operation.tolerance:g}: each pass may itself leave up to the "
+                        f"tolerance along its path, so no spacing of the passes keeps the "
+                        f"material left under the scallop; give tolerance <= scallop")
     if patch is not None and operation.patches:
         raise ctx.error("operation.patches", f"give either surface: file#{patch} (one patch) "
                                              f"or operation.patches (a list), not both")

@@ -337,13 +337,15 @@ def verdict(dm, finish=None):
                         f"outside the stock): grey and dark blue in the map")
     if finish:
         if finish["max_scallop"] > finish["scallop_limit"]:
+            where = (f" at (u, v) {_rounded(finish['worst_uv'], TABLE_DECIMALS - 1)}"
+                     if finish.get("worst_uv") else "")
             problems.append(f"scallop up to {finish['max_scallop']:.4g} above the limit "
-                            f"{finish['scallop_limit']:g} at (u, v) "
-                            f"{_rounded(finish['worst_uv'], TABLE_DECIMALS - 1)}")
+                            f"{finish['scallop_limit']:g}{where}")
         for un in _as_list(finish.get("unreached")):
             why = "; ".join(sorted(set(_short(b) for b in un.get("because", []))))
-            problems.append(f"{un['grid_points']} scallop grid points"
-                            + (f" of patch {un['patch']}" if un.get("patch") else "")
+            what = (f"{un['grid_points']} scallop grid points" if un.get("grid_points")
+                    else "the whole region")
+            problems.append(what + (f" of patch {un['patch']}" if un.get("patch") else "")
                             + f" reached by no pass, u {_rounded(un['u'], 3)}, "
                               f"v {_rounded(un['v'], 3)}" + (f" ({why})" if why else ""))
     if not problems:
@@ -602,8 +604,9 @@ def write_report(out_dir, surface, passes, deviation_map, summary, *, machined=N
 def write_index(out_dir, title, entries, finish=None):
     """``report.html`` of a multi-patch run: the finish over all patches and one line per
     patch (``entries``: ``(name, relative link, verdict text)``) linking its report."""
-    rows = "".join(f"<tr><td><a href='{html.escape(link)}'>{html.escape(name)}</a></td>"
-                   f"<td>{html.escape(text)}</td></tr>" for name, link, text in entries)
+    rows = "".join("<tr><td>" + (f"<a href='{html.escape(link)}'>{html.escape(name)}</a>"
+                                  if link else html.escape(name))
+                   + f"</td><td>{html.escape(text)}</td></tr>" for name, link, text in entries)
     head = ""
     if finish:
         head = _table([(k, v) for k, v in finish.items() if k not in ("patches", "unreached")])

@@ -300,6 +300,11 @@ def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=DE
         index, records = [], []
         for surface in surfaces:
             own = [p for p in result.passes if p.patch == surface.name]
+            if not own:  # every pass of it skipped: nothing to simulate
+                index.append((surface.name, "", "no pass could be machined on this patch"))
+                records.append({"patch": surface.name, "verdict": index[-1][2],
+                                "max_gouge": None, "max_excess": None})
+                continue
             sub = target / "patches" / surface.name
             sub.mkdir(parents=True, exist_ok=True)
             rec = _report_surface(result, surface, own, sub, stock, margin, band, grid, progress,
@@ -307,9 +312,10 @@ def report_run(result, out_dir=None, stock=None, margin=None, band=None, grid=DE
                                                          float(cfg.cutter.radius)))
             records.append(dict(rec, patch=surface.name))
             index.append((surface.name, f"patches/{surface.name}/report.html", rec["verdict"]))
+        done = [r for r in records if r["max_gouge"] is not None]
         out = {"format": VERIFY_FORMAT, "source": "camkit run", "patches": records,
-               "max_gouge": max(r["max_gouge"] for r in records),
-               "max_excess": max(r["max_excess"] for r in records)}
+               "max_gouge": max((r["max_gouge"] for r in done), default=None),
+               "max_excess": max((r["max_excess"] for r in done), default=None)}
         write_index(target, f"camkit run: {getattr(cfg, 'name', '')}", index,
                     (getattr(result, "summary", None) or {}).get("surface_finish"))
     atomic_write_text(target / "verify.json", json.dumps(out, indent=1, default=float) + "\n")
@@ -336,7 +342,14 @@ def _report_surface(result, surface, passes_shown, target, stock, margin, band, 
     side = tool_side_sign(surface, getattr(cfg.operation, "tool_side", "auto"))
     if band is None:
         band = comparison_band(tol, gt, radius)
-    stock_m, stock_desc = make_stock(surface, side, stock, margin, radius)
+    try:
+        stock_m, stock_desc = make_stock(surface, side, stock, margin, radius)
+    except InputError:
+        if stock is not None:
+            raise
+        # the part offset fails on a patch with a pole: the bounding box instead
+        stock_m, stock_desc = make_stock(surface, side, "box", margin, radius)
+        stock_desc = dict(stock_desc, note="the offset stock failed on this patch (a pole)")
     cut = passes_shown if near is None else near
     passes = [(np.asarray(p.tips, float), np.asarray(p.axes, float)) for p in cut]
     sim_res, dmap = simulate_and_compare(surface, side, stock_m, passes, radius, length,
@@ -381,7 +394,7 @@ def _report_surface(result, surface, passes_shown, target, stock, margin, band, 
     summary = {k: v for k, v in out.items() if k not in ("stats", "gouge_regions")}
     run_summary = getattr(result, "summary", None) or {}
     summary["passes"] = [q for q in run_summary.get("passes", [])
-                         if q.get("patch") in (None, surface.name)] or run_summary.get("passes", [])
+                         if q.get("patch") in (None, surface.name)]
     finish = run_summary.get("surface_finish")
     if finish and finish.get("patches"):
         finish = next((f for f in finish["patches"] if f.get("patch") == surface.name), None)

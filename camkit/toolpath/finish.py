@@ -34,6 +34,9 @@ ACROSS_SAMPLES = 9
 #: h = 2e-3) and 11 % (concave cylinder, h = 1e-3) above h; 0.9 of the width is 0.81 of
 #: the height.
 FIRST_GUESS_FRACTION = 0.9
+#: Where a pass lies on a pole, its strip is estimated this fraction of the region
+#: beside it.
+POLE_PROBE = 1e-3
 #: A first guess with more passes than this is refused (the scallop is too small for
 #: the cutter and region).
 MAX_INITIAL_PASSES = 2000
@@ -84,9 +87,18 @@ def initial_passes(surface, direction, region, scallop, radius, lead, tilt, side
     out = [pa]
     while out[-1] < pb:
         p = out[-1]
-        kappa, speed = _cross_feed(surface, direction, np.full_like(w, p), w, side)
-        width = FIRST_GUESS_FRACTION * strip_width(scallop, radius, lead, tilt, kappa).min()
-        step = width / speed.max()
+        for probe in (p, p + POLE_PROBE * (pb - pa)):  # along a pole: just beside it
+            with np.errstate(divide="ignore", invalid="ignore"):  # no normal, no speed there
+                kappa, speed = _cross_feed(surface, direction, np.full_like(w, probe), w, side)
+                widths = strip_width(scallop, radius, lead, tilt, kappa)
+            ok = np.isfinite(widths) & np.isfinite(speed) & (speed > 0)
+            if ok.any():
+                break
+        else:
+            raise ValueError(f"the first guess of the passes: {direction}-pass at {p:g} is "
+                             f"degenerate along its whole length")
+        width = FIRST_GUESS_FRACTION * widths[ok].min()
+        step = width / speed[ok].max()
         if len(out) > MAX_INITIAL_PASSES:
             raise ValueError(f"more than {MAX_INITIAL_PASSES} passes for scallop {scallop:g}")
         out.append(min(pb, p + step))
@@ -101,27 +113,32 @@ class Strip:
     ----------
     scallop : float
         The largest material left over the grid points some pass reaches (0 if none).
-    worst_uv : (float, float)
-        Where.
-    reached, points : int
-        Grid points some pass reaches, and all of them.
-    uv : (points, 2) ndarray
+    worst_uv : (float, float) or None
+        Where (None: nothing reached).
+    reached, points : float
+        The strip's area some pass reaches, and all of it (each grid point weighted by
+        its share, ``|S_u x S_v| du dv``).
+    uv : (k, 2) ndarray
         The grid points' surface parameters.
-    left : (points,) ndarray
-        Material left at each (``inf``: no pass reaches it).
+    left : (k,) ndarray
+        Material left at each (``inf``: no pass reaches it; NaN: a pole, not measured).
+    end_trim : float
+        The running parameter left unmeasured at the passes' ends (a cutter radius: the
+        lead-in/out's).
     """
 
     scallop: float
-    worst_uv: tuple
-    reached: int
-    points: int
+    worst_uv: tuple | None
+    reached: float
+    points: float
     uv: np.ndarray
     left: np.ndarray
+    end_trim: float = 0.0
 
     @property
     def missed_uv(self) -> np.ndarray:
-        """``(k, 2)``: the grid points no pass reaches."""
-        return self.uv[~np.isfinite(self.left)]
+        """``(k, 2)``: the grid points no pass reaches (a pole's are not counted)."""
+        return self.uv[np.isinf(self.left)]
 
 
 def strip_scallop(surface, direction, side, radius, pa, pb, results):
@@ -159,8 +176,14 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results):
         x_seed = np.interp(W.ravel(), ws, knots)
         h, _ = swept_deviation(r.motion, radius, d.point, n, x_seed)
         left = np.minimum(left, np.where(np.isfinite(h), h, np.inf))
-    reached = np.isfinite(left)
+    # each grid point stands for its share of the strip's area (a pole's points none)
+    area = np.linalg.norm(np.cross(d.su, d.sv), axis=1) * (pb - pa) / ACROSS_SAMPLES \
+        * (w[-1] - w[0]) / max(ALONG_SAMPLES - 1, 1)
+    area = np.where(np.isfinite(area) & np.all(np.isfinite(n), axis=1), area, 0.0)
+    reached = np.isfinite(left) & (area > 0)
     k = int(np.argmax(np.where(reached, left, -np.inf))) if reached.any() else 0
     worst = float(left[k]) if reached.any() else 0.0
-    return Strip(worst, (float(u[k]), float(v[k])), int(np.count_nonzero(reached)), len(left),
-                 np.stack([u, v], axis=1), left)
+    left = np.where(area > 0, left, np.nan)   # a pole's points: not measured
+    return Strip(worst, (float(u[k]), float(v[k])) if reached.any() else None,
+                 float(area[reached].sum()), float(area.sum()), np.stack([u, v], axis=1), left,
+                 float(min(radius / speed[0], radius / speed[1])))

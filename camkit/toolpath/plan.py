@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from camkit.errors import InfeasibleError
+from camkit.errors import DegenerateError, InfeasibleError
 from camkit.geometry import dualquat as dqm
 from camkit.motion.rational_motion import RationalMotion
 from camkit.options import OPERATION_DEFAULTS
@@ -152,7 +152,7 @@ def _check_regular(curve):
 
     Raises
     ------
-    InfeasibleError
+    DegenerateError
         Naming the first degenerate point.
     """
     w = np.linspace(*curve.domain, REGULARITY_SAMPLES)
@@ -165,7 +165,7 @@ def _check_regular(curve):
         uv = curve.uv(w[k])
         what = ("the whole pass lies on a collapsed edge (pole)" if bad.all() else
                 "the pass runs through a degenerate point (pole or cusp)")
-        raise InfeasibleError(
+        raise DegenerateError(
             f"pass {curve.direction}={curve.at:g}: {what} of the surface at (u, v)=({uv[0]:.6g}, "
             f"{uv[1]:.6g}), point ({point[k, 0]:.6g}, {point[k, 1]:.6g}, {point[k, 2]:.6g}): the "
             f"cutting direction is undefined there")

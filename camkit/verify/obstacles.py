@@ -373,9 +373,10 @@ def patch_obstacles(surfaces, sides, gouge_limit: float, machined_points, band_r
     within ``band_reach`` (where the bottom disc can be: a cutter cutting up to a shared
     edge), the parameter rectangle of those faces is tessellated finely
     (``PATCH_MESH_FRACTION * gouge_limit``) and moved into the material by the gouge
-    limit less its chordal error; the other coarse faces (those not wholly inside that
-    rectangle) are moved out of it by theirs, so that they enclose the patch: the tool
-    has no business there at all, and a contact is one.
+    limit less its chordal error, and those coarse faces give way to the fine faces that
+    cover them; the other coarse faces are moved out of the material by their chordal
+    error, so that they enclose the patch: the tool has no business there at all, and a
+    contact is one.
 
     Parameters
     ----------
@@ -422,12 +423,14 @@ def patch_obstacles(surfaces, sides, gouge_limit: float, machined_points, band_r
                 fine = s_.tessellate(fine_tol, region=region)
                 n = np.nan_to_num(side * s_.normal(fine.uv[:, 0], fine.uv[:, 1]))  # 0 at a pole
                 fv = fine.vertices - (gouge_limit - fine.chordal_error) * n
-                add(fv, fine.faces[_faces_near(fv, fine.faces, tree, band_reach + fine_tol)], name)
-                fuv = coarse.uv[coarse.faces]                       # (m, 3, 2)
-                inside = np.all((fuv[..., 0] >= region[0][0]) & (fuv[..., 0] <= region[0][1])
-                                & (fuv[..., 1] >= region[1][0]) & (fuv[..., 1] <= region[1][1]),
-                                axis=1)
-                far = keep & ~inside
+                # the fine faces cover every near coarse face (each point of one is within
+                # band_reach + 2 coarse_tolerance + 2 size of the machined points) ...
+                cf = coarse.vertices[coarse.faces[near]]
+                size = float(np.linalg.norm(cf - cf.mean(axis=1, keepdims=True), axis=2).max())
+                add(fv, fine.faces[_faces_near(fv, fine.faces, tree,
+                                               band_reach + 2 * coarse_tolerance + 3 * size)],
+                    name)
+                far = keep & ~near  # ... so only those coarse faces give way to them
         if far.any():
             n = np.nan_to_num(side * s_.normal(coarse.uv[:, 0], coarse.uv[:, 1]))
             add(coarse.vertices + coarse.chordal_error * n, coarse.faces[far], name)
