@@ -42,7 +42,8 @@ of the gouge, not of the first hulls).
 
 ``gouge_bound`` covers the bottom face and the side up to the sampled checks' lowest
 side circle (``InterferenceChecker.side_z_min``: the region the rim stands for);
-``collision_bound`` the rest of the side and the top face. Both are depths of points of
+``collision_bound`` the rest of the side and the top face (with a holder, its boundary
+instead of the top face). Both are depths of points of
 the cutter's boundary, as the sampled checks measure them. Not bounded here: design
 material inside the cutter solid that no boundary point is deep in, i.e. the surface's
 own open edge reaching into the cutter, or a thin feature the cutter swallows whole

@@ -49,6 +49,7 @@ import numpy as np
 
 from camkit.cutter import FlatEndCutter
 from camkit.errors import InputError
+from camkit.verify.scene import CollisionScene, _bvh, _circle, faces_near
 
 __all__ = ["Obstacles", "load_fixtures", "merge_obstacles", "patch_obstacles", "read_fixture_mesh",
            "tool_pieces", "tool_polygons", "FIXTURE_CIRCLE_POINTS", "PATCH_MESH_FRACTION"]
@@ -70,12 +71,6 @@ _ONE_FACE = np.array([3, 0, 1, 2], dtype=np.int32)
 _IDENTITY = fcl.Transform()
 
 
-def _polygon(radius, z, n=FIXTURE_CIRCLE_POINTS):
-    th = 2 * np.pi * (np.arange(n) + 0.5) / n
-    rr = radius / np.cos(np.pi / n)
-    return np.stack([rr * np.cos(th), rr * np.sin(th), np.full(n, z)], axis=1)
-
-
 def _parts(cutter: FlatEndCutter, grow: float):
     """The convex parts of the tool grown by ``grow``: ``(r0, z0, r1, z1)`` each (the
     cutter's cylinder; the holder's cylinder or frustum)."""
@@ -91,7 +86,7 @@ def tool_polygons(cutter: FlatEndCutter, grow=0.0, n=FIXTURE_CIRCLE_POINTS):
     """The convex parts of the tool, grown by ``grow`` on every side, as circumscribed end
     polygons in the cutter frame: a list of ``(2 n, 3)`` arrays (the cutter; the
     holder), each hull containing its part."""
-    return [np.concatenate([_polygon(r0, z0, n), _polygon(r1, z1, n)])
+    return [np.concatenate([_circle(r0, z0, n), _circle(r1, z1, n)])
             for r0, z0, r1, z1 in _parts(cutter, grow)]
 
 
@@ -102,19 +97,13 @@ def tool_pieces(cutter: FlatEndCutter, grow=0.0):
     sides = OBSTACLE_PIECES * (PIECE_ARC_POINTS - 1)
     out = []
     for r0, z0, r1, z1 in _parts(cutter, grow):
-        lo, hi = _polygon(r0, z0, sides), _polygon(r1, z1, sides)
+        lo, hi = _circle(r0, z0, sides), _circle(r1, z1, sides)
         wedges = []
         for j in range(OBSTACLE_PIECES):
             k = (j * (PIECE_ARC_POINTS - 1) + np.arange(PIECE_ARC_POINTS)) % sides
             wedges.append(np.concatenate([lo[k], hi[k], [[0.0, 0.0, z0], [0.0, 0.0, z1]]]))
         out.append(np.stack(wedges))
     return out
-
-
-def _placed(local, m):
-    """Local points ``(..., 3)`` placed by matrices ``(k, 4, 4)``: ``(k, ..., 3)``."""
-    flat = local.reshape(-1, 3) @ m[:, :3, :3].transpose(0, 2, 1) + m[:, None, :3, 3]
-    return flat.reshape((len(m),) + local.shape)
 
 
 @dataclass(frozen=True, eq=False)
@@ -147,11 +136,7 @@ class Obstacles:
 
     def _target(self) -> fcl.CollisionObject:
         if self._bvh is None:
-            m = fcl.BVHModel()
-            m.beginModel(len(self.vertices), len(self.faces))
-            m.addSubModel(self.vertices, self.faces)
-            m.endModel()
-            object.__setattr__(self, "_bvh", fcl.CollisionObject(m, _IDENTITY))
+            object.__setattr__(self, "_bvh", _bvh(self.vertices, self.faces))
         return self._bvh
 
     def _deepest(self, geom, transform=_IDENTITY):
@@ -166,11 +151,9 @@ class Obstacles:
         return max(float(c.penetration_depth), np.finfo(float).tiny), np.asarray(c.pos, float)
 
     def _convex_hits(self, vertices) -> bool:
-        """Whether the hull of ``vertices (<= 32, 3)`` meets an obstacle (FCL's support
-        scan needs no faces below 32 vertices: :meth:`CollisionScene._hull_hits`)."""
-        geom = fcl.Convex(vertices, 1, _ONE_FACE)
-        return fcl.collide(fcl.CollisionObject(geom, _IDENTITY), self._target(),
-                           fcl.CollisionRequest(), fcl.CollisionResult()) > 0
+        """Whether the hull of ``vertices (<= 32, 3)`` meets an obstacle
+        (:meth:`CollisionScene._hull_hits`)."""
+        return CollisionScene._hull_hits(vertices, self._target())
 
     def depth(self, matrices, cutter: FlatEndCutter, grow=0.0):
         """How deep the tool, grown by ``grow``, reaches into an obstacle at poses ``(n, 4,
@@ -189,7 +172,7 @@ class Obstacles:
             if r0 == r1:
                 cyl = fcl.Cylinder(r0, z1 - z0)
                 centre = m[:, :3, 3] + 0.5 * (z0 + z1) * m[:, :3, 2]
-            world = _placed(wedges, m) if r0 != r1 else None
+            world = CollisionScene._world(m, wedges) if r0 != r1 else None
             for k in range(len(m)):  # one FCL query per pose: fcl has no batched API
                 if r0 == r1:
                     found = [self._deepest(cyl, fcl.Transform(m[k, :3, :3], centre[k]))]
@@ -236,7 +219,7 @@ class Obstacles:
         as a list (pair, part, wedge) of vertex arrays."""
         out = []
         for part, wedges in enumerate(tool_pieces(cutter, grow)):
-            a, b = _placed(wedges, start[todo]), _placed(wedges, end[todo])
+            a, b = (CollisionScene._world(x[todo], wedges) for x in (start, end))
             for i, k in enumerate(todo):
                 for j in range(len(wedges)):
                     v = np.concatenate([a[i, j], b[i, j]])
@@ -257,7 +240,7 @@ class Obstacles:
         start, end = np.asarray(start, float), np.asarray(end, float)
         coarse = np.zeros(len(start), dtype=bool)
         for poly in tool_polygons(cutter, grow):
-            a, b = _placed(poly, start), _placed(poly, end)
+            a, b = CollisionScene._world(start, poly), CollisionScene._world(end, poly)
             for k in np.flatnonzero(~coarse):
                 coarse[k] = self._convex_hits(np.concatenate([a[k], b[k]]))
         out = np.zeros(len(start), dtype=bool)
@@ -353,16 +336,6 @@ def merge_obstacles(*parts) -> Obstacles | None:
                      sum((tuple(p.closed) or (False,) * len(p.names) for p in parts), ()))
 
 
-def _faces_near(vertices, faces, tree, reach):
-    """Mask of the faces that may come within ``reach`` of the k-d tree's points (centroid
-    within ``reach`` plus the face's size)."""
-    v, f = vertices, faces
-    centre = v[f].mean(axis=1)
-    size = np.max(np.linalg.norm(v[f] - centre[:, None], axis=2), axis=1)
-    d, _ = tree.query(centre, distance_upper_bound=float(reach + size.max()) * 1.0001)
-    return d <= reach + size
-
-
 def patch_obstacles(surfaces, sides, gouge_limit: float, machined_points, band_reach: float,
                     tool_reach: float, coarse_tolerance: float) -> Obstacles | None:
     """The other patches of a part as obstacles (module docstring), where the tool can
@@ -409,11 +382,11 @@ def patch_obstacles(surfaces, sides, gouge_limit: float, machined_points, band_r
 
     for s_, side in zip(surfaces, sides, strict=True):
         coarse = s_.tessellate(coarse_tolerance)
-        keep = _faces_near(coarse.vertices, coarse.faces, tree, tool_reach)
+        keep = faces_near(coarse.vertices, coarse.faces, tree, tool_reach)
         if not keep.any():
             continue
         name = f"patch {s_.name}"
-        near = _faces_near(coarse.vertices, coarse.faces, tree, band_reach + 2 * coarse_tolerance)
+        near = faces_near(coarse.vertices, coarse.faces, tree, band_reach + 2 * coarse_tolerance)
         far = keep
         if near.any():
             uv = coarse.uv[np.unique(coarse.faces[near])]
@@ -427,7 +400,7 @@ def patch_obstacles(surfaces, sides, gouge_limit: float, machined_points, band_r
                 # band_reach + 2 coarse_tolerance + 2 size of the machined points) ...
                 cf = coarse.vertices[coarse.faces[near]]
                 size = float(np.linalg.norm(cf - cf.mean(axis=1, keepdims=True), axis=2).max())
-                add(fv, fine.faces[_faces_near(fv, fine.faces, tree,
+                add(fv, fine.faces[faces_near(fv, fine.faces, tree,
                                                band_reach + 2 * coarse_tolerance + 3 * size)],
                     name)
                 far = keep & ~near  # ... so only those coarse faces give way to them

@@ -77,15 +77,22 @@ def _offset(surface, side, tess, amount):
     return tess.vertices + amount * n
 
 
-def _faces_within(vertices, faces, points, reach):
-    """The faces ``(k, 3)`` that may come within ``reach`` of ``points``: those whose
-    centroid is within ``reach`` plus the face's size (largest centroid-to-vertex
-    distance) of a point, so every face with a point within ``reach`` is among them."""
+def faces_near(vertices, faces, tree, reach):
+    """Mask ``(m,)`` of the faces that may come within ``reach`` of the k-d tree's
+    points: those whose centroid is within ``reach`` plus the face's size (largest
+    centroid-to-vertex distance) of a point, so every face with a point within ``reach``
+    is among them."""
     v, f = vertices, faces
     centre = (v[f[:, 0]] + v[f[:, 1]] + v[f[:, 2]]) / 3.0
     size = np.max([np.linalg.norm(v[f[:, i]] - centre, axis=1) for i in range(3)], axis=0)
-    d, _ = point_tree(np.asarray(points, dtype=float).reshape(-1, 3)).query(centre)
-    return f[d <= reach + size]
+    d, _ = tree.query(centre)
+    return d <= reach + size
+
+
+def _faces_within(vertices, faces, points, reach):
+    """The faces ``(k, 3)`` that may come within ``reach`` of ``points`` (:func:`faces_near`)."""
+    tree = point_tree(np.asarray(points, dtype=float).reshape(-1, 3))
+    return faces[faces_near(vertices, faces, tree, reach)]
 
 
 def _bvh(vertices, faces):
