@@ -91,18 +91,21 @@ def test_a_killed_run_leaves_the_previous_outputs_intact(tmp_path, sig):
     out = tmp_path / "out"
     assert _run(out).wait(timeout=600) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    for delay in (0.3, 1.0, 2.0):
+    for started, delay in ((False, 0.3), (True, 0.0), (True, 1.0)):
         proc = _run(out)
+        if started:  # the run's first progress line: Python is up and the handlers are set
+            assert proc.stderr.readline().startswith(b"camkit:")
         time.sleep(delay)
         proc.send_signal(sig)
         code = proc.wait(timeout=600)
+        proc.communicate()
         after = {p.name: p.read_bytes() for p in out.iterdir()}
         if code == 0:  # finished before the signal: a complete new run, same bytes
             before["summary.json"] = after["summary.json"]
         assert after == before
         if code == 130:  # Ctrl-C / SIGTERM handled: exit 130, the temporary directory removed
             assert not list(tmp_path.glob(".out.tmp-*"))
-        elif sig == signal.SIGKILL or delay < 1.0:  # killed outright, or before Python is up
+        elif sig == signal.SIGKILL or not started:  # killed outright, or before Python is up
             assert code == 0 or code < 0
         else:  # once the command runs, an interrupt always ends cleanly
             assert code == 0
