@@ -25,7 +25,7 @@ UNIT_ALIASES = {"in": "inch"}
 CUTTER_TYPES = ("flat_end",)
 #: Holder shapes (``holder.type``): a cylinder, or a cone frustum widening or narrowing upward.
 HOLDER_TYPES = ("cylinder", "cone")
-STRATEGIES = ("isoparametric",)
+STRATEGIES = ("isoparametric", "isoscallop")
 #: ``v``: passes at constant ``u``, the cutter runs along ``v``; ``u`` the other way.
 DIRECTIONS = ("u", "v")
 #: Side of the surface the tool is on: decided from the geometry, or along ``+-Su x Sv``.

@@ -38,8 +38,15 @@ from camkit.motion.linear import machine_samples
 from camkit.post.apt import write_apt
 from camkit.post.gcode import write_gcode
 from camkit.report.verify_apt import report_run
-from camkit.toolpath.finish import initial_passes, strip_scallop
-from camkit.toolpath.frames import PassCurve, tool_side_sign
+from camkit.toolpath.finish import (
+    MAX_INITIAL_PASSES,
+    blend_trimmed,
+    fixed_parameter,
+    initial_passes,
+    next_scallop_curve,
+    strip_scallop,
+)
+from camkit.toolpath.frames import AcrossCurve, PassCurve, tool_side_sign
 from camkit.toolpath.interpolation import RationalInterpolation
 from camkit.toolpath.links import plan_links
 from camkit.toolpath.orientation import OrientationRules
@@ -62,6 +69,8 @@ MAX_FINISH_ROUNDS = 8
 MIN_PASS_GAP = 1e-6
 #: A strip counts as wholly reached when the reached area is within this relative share.
 AREA_REL = 1e-9
+#: Samples along the region at which the gap between two passes is taken.
+ALONG_GAP_SAMPLES = 65
 #: A strip over its scallop is split into at most this many (an unreached strip too).
 MAX_SPLIT = 4
 
@@ -301,13 +310,15 @@ def run_context(config: PipelineConfig, progress: bool = False,
     return RunContext(config, verifier, settings, interpolation, apt_tol, patch)
 
 
-def _plan_one(ctx: RunContext, at, progress=False, reverse=False):
-    """Plan, verify and sample one pass (cut against the parameter with ``reverse``):
-    ``(PassOutcome or skipped dict, stage times)``."""
+def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
+    """Plan, verify and sample one pass (cut against the parameter with ``reverse``; a
+    curved pass along ``across``, ``at`` its label): ``(PassOutcome or skipped dict,
+    stage times)``."""
     op = ctx.config.operation
     times = {}
     t = time.perf_counter()
-    curve = PassCurve(ctx.surface, op.direction, float(at), ctx.verifier.side, bool(reverse))
+    curve = PassCurve(ctx.surface, op.direction, float(at), ctx.verifier.side, bool(reverse),
+                      across)
     band = ctx.verifier.for_pass(curve)
     try:
         res = plan_pass(curve, band, ctx.settings, ctx.interpolation,
@@ -320,7 +331,8 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False):
         _say(progress, f"skipped: {e}")
         times["plan"] = time.perf_counter() - t
         return {"direction": op.direction, "at": float(at), "reverse": bool(reverse),
-                "patch": ctx.surface.name, "reason": str(e)}, times
+                "patch": ctx.surface.name, "reason": str(e),
+                "across": None if across is None else across.as_dict()}, times
     times["plan"] = time.perf_counter() - t
     t = time.perf_counter()
     x = machine_samples(res.motion, band.cutter.radius, ctx.apt_tol)
@@ -333,7 +345,7 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False):
         missed = int(np.count_nonzero(~np.isfinite(apt_check.fit_h)))
         unreached = f", {missed} design points not reached by the bottom face" if missed else ""
         raise InfeasibleError(
-            f"pass {op.direction}={float(at):g}: the GOTO poly-line a machine follows breaks "
+            f"pass {curve.label}: the GOTO poly-line a machine follows breaks "
             f"the tolerances (gouge {apt_check.max_gouge:.3g}, collision "
             f"{apt_check.max_collision:.3g}, obstacle contact {apt_check.max_obstacle:.3g}, "
             f"deviation {apt_check.max_deviation:.3g}{unreached}) "
@@ -342,7 +354,7 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False):
     if ctx.config.output.gcode is not None:
         mp = machine_pass(ctx.config.machine, ctx.config.output.gcode, res.motion, x, band, curve,
                           ctx.apt_tol, apt_limits, APT_CHECK_SAMPLES, len(res.check.fit_w) - 1,
-                          label=f"pass {op.direction}={float(at):g}")
+                          label=f"pass {curve.label}")
     times["post"] = time.perf_counter() - t
     return PassOutcome(res, x, tips, axes, apt_check, band.fcl_swept_bottom, mp,
                        ctx.surface.name), times
@@ -353,7 +365,7 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False):
 _WORKER_CONTEXT = {}
 
 
-def _plan_job(config, at, reverse=False, patch=None):
+def _plan_job(config, at, reverse=False, patch=None, across=None):
     """One pass in a worker process (executor / Dask task)."""
     if _WORKER_CONTEXT.get("config") != config:
         _WORKER_CONTEXT.clear()
@@ -361,7 +373,7 @@ def _plan_job(config, at, reverse=False, patch=None):
     ctx = _WORKER_CONTEXT.get(patch)
     if ctx is None:
         ctx = _WORKER_CONTEXT[patch] = run_context(config, patch=patch)
-    return _plan_one(ctx, at, reverse=reverse)
+    return _plan_one(ctx, at, reverse=reverse, across=across)
 
 
 @dataclass(frozen=True, eq=False)
@@ -435,21 +447,28 @@ def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
     return _plan_with(ctxs, executor, progress, stages)
 
 
-def _plan_passes(ctx: RunContext, executor, progress, stages: _Stages, passes):
-    """Plan the passes ``passes`` (``(at, reverse)`` each): ``(outcomes, skipped)`` in
-    their order."""
+def _plan_passes(ctx: RunContext, executor, progress, stages: _Stages, passes, shapes=None):
+    """Plan the passes ``passes`` (``(at, reverse)`` each; ``shapes[at]`` the
+    :class:`AcrossCurve` of a curved one): ``(outcomes, skipped)`` in their order."""
     config, op = ctx.config, ctx.config.operation
     where = f"patch {ctx.patch}, " if ctx.patch else ""
+    shapes = shapes or {}
+
+    def across(at):
+        c = shapes.get(at)
+        return c if isinstance(c, AcrossCurve) else None
+
     if executor is None:
-        results = [_plan_one(ctx, at, progress, rev) for at, rev in passes]
+        results = [_plan_one(ctx, at, progress, rev, across(at)) for at, rev in passes]
     else:
-        futures = [executor.submit(_plan_job, config, float(at), bool(rev), ctx.patch)
+        futures = [executor.submit(_plan_job, config, float(at), bool(rev), ctx.patch, across(at))
                    for at, rev in passes]
         results = []
         for i, f in enumerate(futures):
             results.append(f.result())
-            _say(progress, f"pass {i + 1}/{len(futures)} ({where}{op.direction}={passes[i][0]:g}) "
-                           f"planned")
+            mark = "~" if across(passes[i][0]) is not None else "="
+            _say(progress, f"pass {i + 1}/{len(futures)} ({where}{op.direction}{mark}"
+                           f"{passes[i][0]:g}) planned")
     outcomes, skipped = [], []
     for item, times in results:
         for k, v in times.items():
@@ -470,35 +489,99 @@ def _region(config, surface):
                  zip(op.region or (None, None), surface.domain, strict=True))
 
 
+def _label(shape) -> float:
+    """The ``at`` of a pass: its fixed parameter, or a curved pass's mean control value
+    (strictly between those of the passes on either side: they never cross)."""
+    return float(np.mean(shape.coefficients)) if isinstance(shape, AcrossCurve) else float(shape)
+
+
+def _gap(a, b, s) -> float:
+    """Largest parameter distance between two passes' shapes at running parameters ``s``."""
+    return float(np.max(fixed_parameter(b, s) - fixed_parameter(a, s)))
+
+
+def _scallop_sequence(ctx: RunContext, executor, progress, stages: _Stages, region):
+    """``strategy: isoscallop``: from the region's first edge, each next pass the curve at
+    constant scallop from the previous one as planned
+    (:func:`~camkit.toolpath.finish.next_scallop_curve`), planned in turn, until one
+    reaches the far edge, which gets its own pass. Returns ``(shapes by at, planned by
+    (at, reverse), skipped)``."""
+    op, v = ctx.config.operation, ctx.verifier
+    lo, hi = region[0 if op.direction == "v" else 1]
+    span = hi - lo
+    shapes, planned, skipped = {float(lo): float(lo)}, {}, []
+    prev = float(lo)
+    while True:
+        k = len(shapes) - 1
+        key = (_label(prev), op.order == "zigzag" and k % 2 == 1)
+        new, sk = _plan_passes(ctx, executor, progress, stages, [key], shapes)
+        planned.update({(o.result.at, o.result.reverse): o for o in new})
+        skipped += sk
+        if prev == float(hi):
+            return shapes, planned, skipped
+        if len(shapes) > MAX_INITIAL_PASSES:
+            raise InfeasibleError(f"more than {MAX_INITIAL_PASSES} iso-scallop passes for "
+                                  f"scallop {op.stepover:g}")
+        nxt = next_scallop_curve(ctx.surface, op.direction, region, op.stepover,
+                                 v.cutter.radius, v.side, prev, new[0].result if new else None,
+                                 op.lead, op.tilt)
+        if nxt is None or float(nxt.coefficients.min()) >= hi - MIN_PASS_GAP * span:
+            nxt = float(hi)  # the far edge: an iso-parametric pass on it
+        shapes[_label(nxt)] = nxt
+        prev = nxt
+
+
+def _strip_passes(a, b, last, shapes):
+    """The passes whose cuts a strip between ``a`` and ``b`` is measured on: both, and
+    the region's last pass where either is trimmed at the far edge (beyond the trim the
+    strip reaches that edge, whose pass cuts it)."""
+    out = [a.result, b.result]
+    if last not in (a, b) and any(isinstance(x, AcrossCurve) and x.span is not None
+                                  for x in (shapes[a.result.at], shapes[b.result.at])):
+        out.append(last.result)
+    return out
+
+
 def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     """Passes for ``stepover: {scallop: h}``: the first guess of
-    :func:`camkit.toolpath.finish.initial_passes`, planned; then, while the scallop
-    measured between two neighbours exceeds ``h`` (:func:`~camkit.toolpath.finish.strip_scallop`),
+    :func:`camkit.toolpath.finish.initial_passes` (``isoparametric``) or the iso-scallop
+    sequence of :func:`_scallop_sequence`, planned; then, while the scallop measured
+    between two neighbours exceeds ``h`` (:func:`~camkit.toolpath.finish.strip_scallop`),
     ``ceil(sqrt(scallop / h))`` strips in its place (the scallop grows as the square of
-    the spacing; at least two, at most ``MAX_SPLIT``), their passes planned and measured in
-    turn (a verify-and-modify loop across passes). With ``order: zigzag`` every second
-    pass (in the order across the region) is cut the other way; a pass whose place in
-    that order changes is planned again in its new direction (each position at most
-    once each way), and the strips beside it are measured again. Returns ``(outcomes,
-    skipped, finish record, measured strips)``."""
+    the spacing; at least two, at most ``MAX_SPLIT``; between curved passes the blends of
+    their curves), their passes planned and measured in turn (a verify-and-modify loop
+    across passes). With ``order: zigzag`` every second pass (in the order across the
+    region) is cut the other way; a pass whose place in that order changes is planned
+    again in its new direction (each position at most once each way), and the strips
+    beside it are measured again. Returns ``(outcomes, skipped, finish record, measured
+    strips)``."""
     config, op = ctx.config, ctx.config.operation
     v = ctx.verifier
     region = _region(config, ctx.surface)
     h = op.stepover
-    span = np.diff(region[0 if op.direction == "v" else 1])[0]
-    first = initial_passes(ctx.surface, op.direction, region, h, v.cutter.radius, op.lead,
-                           op.tilt, v.side)
+    lo, hi = region[0 if op.direction == "v" else 1]
+    span = hi - lo
+    along = np.linspace(*region[1 if op.direction == "v" else 0], ALONG_GAP_SAMPLES)
     where = f" on patch {ctx.patch}" if ctx.patch else ""
-    _say(progress, f"stepover{where}: {len(first)} passes for scallop {h:g} (first guess)")
-    ats, planned, dead, skipped, measured = sorted(map(float, first)), {}, set(), [], {}
-    plans = 0
+    if op.strategy == "isoscallop":
+        shapes, planned, skipped = _scallop_sequence(ctx, executor, progress, stages, region)
+        _say(progress, f"stepover{where}: {len(shapes)} iso-scallop passes for scallop {h:g}")
+    else:
+        first = initial_passes(ctx.surface, op.direction, region, h, v.cutter.radius, op.lead,
+                               op.tilt, v.side)
+        shapes, planned, skipped = {float(a): float(a) for a in first}, {}, []
+        _say(progress, f"stepover{where}: {len(first)} passes for scallop {h:g} (first guess)")
+    n_first = len(shapes)
+    ats, measured = sorted(shapes), {}
+    dead = {s_["at"] for s_ in skipped}
+    plans = len(planned) + len(skipped)
     for _ in range(MAX_FINISH_ROUNDS):
         while True:  # every live position planned in the direction its place asks for
             wanted = _in_order([a for a in ats if a not in dead], op.order)
             todo = [k for k in wanted if k not in planned]
             if not todo:
                 break
-            new, sk = _plan_passes(ctx, executor, progress, stages, todo)
+            new, sk = _plan_passes(ctx, executor, progress, stages, todo, shapes)
             plans += len(todo)
             planned.update({(o.result.at, o.result.reverse): o for o in new})
             dead.update(s_["at"] for s_ in sk)
@@ -507,10 +590,11 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
         inserts = []
         for a, b in zip(outcomes[:-1], outcomes[1:], strict=True):
             key = ((a.result.at, a.result.reverse), (b.result.at, b.result.reverse))
+            sa, sb = shapes[a.result.at], shapes[b.result.at]
             if key not in measured:
                 measured[key] = strip_scallop(ctx.surface, op.direction, v.side, v.cutter.radius,
-                                              a.result.at, b.result.at, [a.result, b.result])
-            wide = b.result.at - a.result.at > MIN_PASS_GAP * span
+                                              sa, sb, _strip_passes(a, b, outcomes[-1], shapes))
+            wide = _gap(sa, sb, along) > MIN_PASS_GAP * span
             st = measured[key]
             whole = st.reached >= st.points * (1.0 - AREA_REL)
             if (st.scallop > h or not whole) and wide:
@@ -519,23 +603,25 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
                 got = st.scallop if whole else np.inf
                 k = int(np.ceil(np.sqrt(min(got, MAX_SPLIT ** 2 * h) / h)))
                 k = max(2, k)
-                inserts += list(a.result.at + (b.result.at - a.result.at) * np.arange(1, k) / k)
+                inserts += [c for c in (blend_trimmed(sa, sb, j / k, (lo, hi), along[[0, -1]],
+                                                      v.cutter.radius, ctx.surface, op.direction)
+                                        for j in range(1, k)) if c is not None]
         if not inserts:
             break
         _say(progress, f"stepover: {len(inserts)} passes inserted where the scallop exceeds {h:g}")
-        ats = sorted(ats + [float(x) for x in inserts])
+        shapes.update({_label(x): x for x in inserts})
+        ats = sorted(shapes)
     strips = [measured.get(((a.result.at, a.result.reverse), (b.result.at, b.result.reverse)))
               for a, b in zip(outcomes[:-1], outcomes[1:], strict=True)]
     strips = [s_ for s_ in strips if s_ is not None]
     # where the first or last pass could not be cut on the region's edge (skipped): the
     # strip from the edge to the nearest pass that was, measured against that pass alone
-    lo, hi = region[0 if op.direction == "v" else 1]
-    if outcomes and outcomes[0].result.at > lo + MIN_PASS_GAP * span:
+    if outcomes and _gap(lo, shapes[outcomes[0].result.at], along) > MIN_PASS_GAP * span:
         strips.append(strip_scallop(ctx.surface, op.direction, v.side, v.cutter.radius, lo,
-                                    outcomes[0].result.at, [outcomes[0].result]))
-    if outcomes and outcomes[-1].result.at < hi - MIN_PASS_GAP * span:
+                                    shapes[outcomes[0].result.at], [outcomes[0].result]))
+    if outcomes and _gap(shapes[outcomes[-1].result.at], hi, along) > MIN_PASS_GAP * span:
         strips.append(strip_scallop(ctx.surface, op.direction, v.side, v.cutter.radius,
-                                    outcomes[-1].result.at, hi, [outcomes[-1].result]))
+                                    shapes[outcomes[-1].result.at], hi, [outcomes[-1].result]))
     worst = max(strips, key=lambda s_: s_.scallop) if strips else None
     reached, total = sum(s_.reached for s_ in strips), sum(s_.points for s_ in strips)
     missed = np.concatenate([s_.missed_uv for s_ in strips]) if strips else np.zeros((0, 2))
@@ -543,12 +629,13 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     length = float(sum(np.linalg.norm(np.diff(o.tips, axis=0), axis=1).sum() for o in outcomes))
     return outcomes, skipped, {
         "max_scallop": worst.scallop if worst else 0.0, "scallop_limit": h,
+        "strategy": op.strategy,
         "covered_fraction": (reached / total if total else 1.0) if outcomes else 0.0,
         "unreached": (_unreached(missed, skipped) if outcomes else  # every pass skipped
                       {"grid_points": None, "u": list(region[0]), "v": list(region[1]),
                        "because": [s_["reason"] for s_ in skipped]}),
         "pass_ends_not_measured": max((s_.end_trim for s_ in strips), default=0.0),
-        "passes": len(outcomes), "first_guess_passes": int(len(first)), "plans": plans,
+        "passes": len(outcomes), "first_guess_passes": int(n_first), "plans": plans,
         "order": op.order,
         "path_length": length, "cutting_time_s": 60.0 * length / config.output.feedrate,
         "worst_uv": list(worst.worst_uv) if worst and worst.worst_uv else None,
@@ -645,6 +732,7 @@ def _pass_summary(o: PassOutcome):
     cls = r.cls
     return {
         "patch": o.patch, "direction": r.direction, "at": r.at, "reverse": bool(r.reverse),
+        "across": None if r.across is None else r.across.as_dict(),
         "n_cl": int(len(cls)),
         "n_modifications": r.n_modifications, "max_gouge": c.max_gouge,
         "max_deviation": c.max_deviation, "collisions": c.collisions,

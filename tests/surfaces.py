@@ -100,3 +100,22 @@ def crowded_floor_with_rib(crowd=0.998, rib_y=1.5, rib_height=0.009, rib_x=(0.05
                                                <= rib_x[1] + 1e-12) else 0.0] for y in ys] for x in xs]
     return {"name": "crowded", "type": "bspline", "degree": [1, 1], "control_points": cp,
             "knots_u": [0.0, *us.tolist(), 1.0], "knots_v": [0.0, *vs.tolist(), 1.0]}
+
+
+def convex_cone(r0=0.5, r1=2.0, length=2.0, half_angle_deg=30.0):
+    """The top of a cone about the x axis: exact rational circles of radius ``r0`` (at
+    ``x = 0``) to ``r1`` (at ``x = length``) across ``u``, straight along ``v``.
+
+    Seen from ``+Z`` it is convex across the feed with curvature ``1 / r(x)``, which
+    changes along a pass (``r`` linear in ``x``): the iso-scallop case.
+    """
+    a = np.deg2rad(half_angle_deg)
+
+    def prof(r):
+        return [(-r * np.sin(a), r * np.cos(a)), (0.0, r / np.cos(a)), (r * np.sin(a), r * np.cos(a))]
+
+    ends = [(0.0, prof(r0)), (length, prof(r1))]
+    cp = [[[x, pr[i][0], pr[i][1]] for x, pr in ends] for i in range(3)]
+    w = [[1.0, 1.0], [np.cos(a), np.cos(a)], [1.0, 1.0]]
+    return {"name": "cone", "type": "nurbs", "degree": [2, 1], "control_points": cp,
+            "weights": w, "knots_u": [0, 0, 0, 1, 1, 1], "knots_v": [0, 0, 1, 1]}

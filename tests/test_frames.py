@@ -1,5 +1,8 @@
 """Eq. (10) cutter frames and pass curves against analytic facts."""
+from pathlib import Path
+
 import numpy as np
+import pytest
 from surfaces import concave_cylinder
 
 import camkit
@@ -71,3 +74,32 @@ def test_closest_parameter_recovers_curve_points():
     w = RNG.uniform(0.05, 0.95, 20)
     got = curve.closest_parameter(curve.points(w), np.clip(w + RNG.normal(0, 0.05, 20), 0, 1))
     np.testing.assert_allclose(got, w, atol=1e-10)
+
+
+def _curved(direction, reverse):
+    from camkit.toolpath.frames import AcrossCurve
+    s = camkit.load_surface(Path(__file__).resolve().parents[1] / "data" / "paper_example.json")
+    g = AcrossCurve.constant(0.0, (0.0, 1.0), 4)
+    g = g.with_coefficients(0.3 + 0.2 * np.sin(np.arange(len(g.coefficients))))
+    return PassCurve(s, direction, float(np.mean(g.coefficients)), 1.0, reverse, g), g
+
+
+@pytest.mark.parametrize("direction", ["u", "v"])
+@pytest.mark.parametrize("reverse", [False, True])
+def test_curved_pass_derivatives_are_those_of_its_points(direction, reverse):
+    """An iso-scallop pass S(g(s), s): its first and second derivatives along the running
+    parameter (the chain rule) against central differences of its points, and its
+    surface parameters on the B-spline g."""
+    curve, g = _curved(direction, reverse)
+    w = np.linspace(0.05, 0.95, 9)
+    pt, d1, d2, n = curve.derivatives(w)
+    e = 1e-4
+    fd1 = (curve.points(w + e) - curve.points(w - e)) / (2 * e)
+    fd2 = (curve.points(w + e) - 2 * curve.points(w) + curve.points(w - e)) / e ** 2
+    np.testing.assert_allclose(d1, fd1, atol=1e-6 * np.abs(fd1).max())
+    np.testing.assert_allclose(d2, fd2, atol=1e-4 * np.abs(fd2).max())
+    s = 1.0 - w if reverse else w
+    uv = curve.uv(w)
+    np.testing.assert_allclose(uv[:, 0 if direction == "v" else 1], g(s), atol=1e-15)
+    np.testing.assert_allclose(uv[:, 1 if direction == "v" else 0], s, atol=1e-15)
+    np.testing.assert_allclose(np.abs(np.sum(n * d1, axis=1)), 0.0, atol=1e-12)

@@ -15,7 +15,7 @@ Keys (``*`` = required)::
                     top_radius* (cone only) >= the cutter radius
     fixtures:       list of closed triangle meshes (STL, OBJ, PLY; relative to the
                     pipeline file) in part coordinates that the tool must never touch
-    operation:      strategy isoparametric; direction u|v; passes* (list or one number);
+    operation:      strategy isoparametric|isoscallop (stepover); direction u|v; passes* (list or one number);
                     cc_tolerance, tolerance, gouge_tolerance (> 0, gouge <= tolerance);
                     lead [0, 90), tilt (-90, 90), max_lead [lead, 90),
                     max_tilt [|tilt|, 90), lead_step, tilt_step > 0 (degrees);
@@ -478,6 +478,9 @@ def _build(data, ctx: Ctx, base_dir: Path, out_dir, stem: str,
                         f"{operation.tolerance:g}: each pass may itself leave up to the "
                         f"tolerance along its path, so no spacing of the passes keeps the "
                         f"material left under the scallop; give tolerance <= scallop")
+    if operation.strategy == "isoscallop" and operation.stepover is None:
+        raise ctx.error("operation.strategy", "isoscallop lays its passes for a scallop height: "
+                                              "give stepover: {scallop: h} instead of passes")
     if patch is not None and operation.patches:
         raise ctx.error("operation.patches", f"give either surface: file#{patch} (one patch) "
                                              f"or operation.patches (a list), not both")

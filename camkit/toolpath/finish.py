@@ -20,10 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from camkit.toolpath.frames import ACROSS_DEGREE, AcrossCurve
 from camkit.toolpath.stepover import strip_width
 from camkit.verify.fitness import swept_deviation
 
-__all__ = ["initial_passes", "strip_scallop", "Strip", "ALONG_SAMPLES", "ACROSS_SAMPLES",
+__all__ = ["initial_passes", "strip_scallop", "Strip", "next_scallop_curve", "fixed_parameter",
+           "blend_curves", "blend_trimmed", "trimmed", "ALONG_SAMPLES", "ACROSS_SAMPLES",
            "MAX_INITIAL_PASSES", "FIRST_GUESS_FRACTION"]
 
 #: Samples along each pass of the first guess, and along / across each measured strip.
@@ -42,9 +44,11 @@ POLE_PROBE = 1e-3
 MAX_INITIAL_PASSES = 2000
 
 
-def _cross_feed(surface, direction, p, w, side):
+def _cross_feed(surface, direction, p, w, side, slope=0.0):
     """Normal curvature across the feed (positive: bending away from the tool) and the
-    cross-feed speed ``|S_p x S_w| / |S_w|`` at ``(p, w)`` samples of iso-curves."""
+    cross-feed speed ``|S_p x T|`` (``T`` the unit feed direction: the distance across
+    the feed per unit of ``p``) at ``(p, w)`` samples of pass curves whose fixed
+    parameter ``p`` changes by ``slope = dp/dw`` along them (0: iso-curves)."""
     u, v = (p, w) if direction == "v" else (w, p)
     d = surface.derivatives(u, v, order=2)
     s_p, s_w = (d.su, d.sv) if direction == "v" else (d.sv, d.su)
@@ -53,7 +57,8 @@ def _cross_feed(surface, direction, p, w, side):
     s_ww = d.svv if direction == "v" else d.suu
     n = side * np.cross(d.su, d.sv)
     n /= np.linalg.norm(n, axis=-1, keepdims=True)
-    t = s_w / np.linalg.norm(s_w, axis=-1, keepdims=True)
+    feed = s_w + np.asarray(slope, dtype=float)[..., None] * s_p
+    t = feed / np.linalg.norm(feed, axis=-1, keepdims=True)
     # the cross-feed direction in the tangent plane: c = n x t, as a combination of S_p, S_w
     c = np.cross(n, t)
     E, F, G = (np.sum(a * b, -1) for a, b in ((s_p, s_p), (s_p, s_w), (s_w, s_w)))
@@ -63,7 +68,7 @@ def _cross_feed(surface, direction, p, w, side):
     b = (E * cw - F * cp) / det
     L, M, N = (np.sum(x * n, -1) for x in (s_pp, s_pw, s_ww))
     kappa = -(a * a * L + 2 * a * b * M + b * b * N)   # |c| = 1; minus: away from the tool
-    speed = np.linalg.norm(np.cross(s_p, s_w), axis=-1) / np.linalg.norm(s_w, axis=-1)
+    speed = np.linalg.norm(np.cross(s_p, t), axis=-1)
     return kappa, speed
 
 
@@ -141,16 +146,24 @@ class Strip:
         return self.uv[np.isinf(self.left)]
 
 
+def fixed_parameter(c, s):
+    """The fixed parameter of a pass at running surface parameters ``s (...)``: ``c``
+    itself (a float: an iso-parametric pass) or ``c(s)`` (an :class:`AcrossCurve`)."""
+    s = np.asarray(s, dtype=float)
+    return np.full_like(s, float(c)) if isinstance(c, (int, float, np.floating)) else c(s)
+
+
 def strip_scallop(surface, direction, side, radius, pa, pb, results):
     """Largest material left between two planned passes at ``pa < pb`` (or beside one:
     the strip from a region's edge to its first or last pass).
 
-    ``results``: the passes' ``PassResult`` (motion and CLs), the along-range taken from
-    the first. Returns a :class:`Strip`: the scallop is the largest over the points some
+    ``pa``, ``pb``: the passes' fixed parameters, floats or :class:`AcrossCurve` (curved
+    passes; the strip is then the points ``p = pa(s) + f (pb(s) - pa(s))``, ``0 < f < 1``).
+    ``results``: the passes' ``PassResult`` (motion and CLs), the along-range the widest
+    of theirs. Returns a :class:`Strip`: the scallop is the largest over the points some
     pass reaches, the points no pass reaches are counted apart.
     """
     f = (np.arange(ACROSS_SAMPLES) + 1) / (ACROSS_SAMPLES + 1)
-    p = pa + f * (pb - pa)
     # the surface parameter along each pass at its CLs, increasing (a pass cut against the
     # parameter, ``order: zigzag``, has its CLs the other way round)
     along = []
@@ -158,15 +171,18 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results):
         ws = r.cls.uv[:, 1 if direction == "v" else 0]
         knots = np.asarray(r.motion.knots, float)
         along.append((ws, knots) if ws[0] <= ws[-1] else (ws[::-1], knots[::-1]))
-    w0, w1 = along[0][0][0], along[0][0][-1]
+    w0, w1 = min(a[0][0] for a in along), max(a[0][-1] for a in along)  # trimmed: the widest
     # a pass starts and ends with its CC point on the boundary, where the rim beside the
     # CC point lags behind it: the last cutter radius of each end is the lead-in/out's
-    u_e, v_e = ((np.full(2, pa), np.array([w0, w1])) if direction == "v" else
-                (np.array([w0, w1]), np.full(2, pa)))
+    ends = np.array([w0, w1])
+    u_e, v_e = ((fixed_parameter(pa, ends), ends) if direction == "v" else
+                (ends, fixed_parameter(pa, ends)))
     d_e = surface.derivatives(u_e, v_e, order=1)
     speed = np.linalg.norm(d_e.sv if direction == "v" else d_e.su, axis=1)
     w = np.linspace(w0 + radius / speed[0], w1 - radius / speed[1], ALONG_SAMPLES)
-    P, W = np.meshgrid(p, w, indexing="ij")
+    lo, hi = fixed_parameter(pa, w), fixed_parameter(pb, w)
+    P = lo[None, :] + f[:, None] * (hi - lo)[None, :]
+    W = np.broadcast_to(w[None, :], P.shape)
     u, v = (P.ravel(), W.ravel()) if direction == "v" else (W.ravel(), P.ravel())
     d = surface.derivatives(u, v, order=1)
     n = side * np.cross(d.su, d.sv)
@@ -176,8 +192,10 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results):
         x_seed = np.interp(W.ravel(), ws, knots)
         h, _ = swept_deviation(r.motion, radius, d.point, n, x_seed)
         left = np.minimum(left, np.where(np.isfinite(h), h, np.inf))
-    # each grid point stands for its share of the strip's area (a pole's points none)
-    area = np.linalg.norm(np.cross(d.su, d.sv), axis=1) * (pb - pa) / ACROSS_SAMPLES \
+    # each grid point stands for its share of the strip's area (a pole's points none):
+    # |S_u x S_v| times the Jacobian (pb(s) - pa(s)) of (f, s) -> (p, s)
+    area = np.linalg.norm(np.cross(d.su, d.sv), axis=1) \
+        * np.broadcast_to((hi - lo)[None, :], P.shape).ravel() / ACROSS_SAMPLES \
         * (w[-1] - w[0]) / max(ALONG_SAMPLES - 1, 1)
     area = np.where(np.isfinite(area) & np.all(np.isfinite(n), axis=1), area, 0.0)
     reached = np.isfinite(left) & (area > 0)
@@ -187,3 +205,136 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results):
     return Strip(worst, (float(u[k]), float(v[k])) if reached.any() else None,
                  float(area[reached].sum()), float(area.sum()), np.stack([u, v], axis=1), left,
                  float(min(radius / speed[0], radius / speed[1])))
+
+
+#: Knot spans of an iso-scallop pass's B-spline (:class:`AcrossCurve`) over the region.
+ACROSS_SPANS = 8
+#: Samples over which the strip width of an iso-scallop step is taken at its smallest
+#: (a CL's posture holds about one CL spacing either side of it).
+WIDTH_WINDOW = 5
+#: The step of an iso-scallop curve is at least this fraction of its smallest planned
+#: step everywhere (its B-spline's control steps are kept positive: passes never cross).
+MIN_STEP_FRACTION = 0.25
+
+
+def next_scallop_curve(surface, direction, region, scallop, radius, side, prev, result,
+                       lead, tilt):
+    """The next iso-scallop pass beyond ``prev``: offset across the feed by the local
+    strip width (paper-free: the issue's constant-scallop step), fitted as a B-spline.
+
+    At ``ALONG_SAMPLES`` points of the previous pass the strip width
+    :func:`~camkit.toolpath.stepover.strip_width` is taken with that pass's own planned
+    posture there (its CLs' lead and tilt, interpolated; the default ``lead``, ``tilt``
+    if it was not planned) and the surface's normal curvature across its feed, at
+    ``FIRST_GUESS_FRACTION`` of it and its smallest over ``WIDTH_WINDOW`` samples, then
+    turned into a step of the fixed parameter ``dp = width / |S_p x T|``. The step is
+    fitted by least squares as a cubic B-spline on ``ACROSS_SPANS`` spans, its control
+    steps kept at least ``MIN_STEP_FRACTION`` of the smallest ``dp`` (the passes never
+    cross), and scaled down wherever it overshoots ``dp``; the curve's control values are
+    clipped to the region (a B-spline lies within its control values' range).
+
+    Parameters
+    ----------
+    surface : Surface
+    direction : str
+    region : ((u0, u1), (v0, v1))
+    scallop, radius : float
+    side : float
+    prev : float or AcrossCurve
+        The previous pass's fixed parameter.
+    result : PassResult or None
+        The previous pass as planned (None: skipped; the default posture is used).
+    lead, tilt : float
+        Default posture, degrees.
+
+    Returns
+    -------
+    AcrossCurve or None
+        None where the previous pass already lies on the region's far edge.
+    """
+    from scipy.interpolate import make_lsq_spline
+    from scipy.ndimage import minimum_filter1d
+
+    (pa, pb), (wa, wb) = region if direction == "v" else region[::-1]
+    s = np.linspace(wa, wb, ALONG_SAMPLES)
+    template = prev if isinstance(prev, AcrossCurve) else \
+        AcrossCurve.constant(prev, (wa, wb), ACROSS_SPANS)
+    p = template(s)
+    if result is not None:
+        sc = result.cls.uv[:, 1 if direction == "v" else 0]
+        order = np.argsort(sc)
+        lead_s = np.interp(s, sc[order], result.cls.lead[order])
+        tilt_s = np.interp(s, sc[order], result.cls.tilt[order])
+    else:
+        lead_s, tilt_s = np.full_like(s, lead), np.full_like(s, tilt)
+    with np.errstate(divide="ignore", invalid="ignore"):  # a pole: no normal, no speed
+        kappa, speed = _cross_feed(surface, direction, p, s, side, template(s, 1))
+        width = strip_width(scallop, radius, lead_s, tilt_s, kappa)
+        dp = FIRST_GUESS_FRACTION * width / speed
+    ok = np.isfinite(dp) & (dp > 0)
+    if not ok.any():
+        raise ValueError(f"the iso-scallop pass beyond {direction}~{float(template(0.5 * (wa + wb))):g} "
+                         f"is degenerate along its whole length")
+    dp = np.interp(s, s[ok], dp[ok])
+    dp = minimum_filter1d(dp, WIDTH_WINDOW, mode="nearest")
+    step = make_lsq_spline(s, dp, template.knots, k=ACROSS_DEGREE).c
+    step = np.maximum(step, MIN_STEP_FRACTION * dp.min())
+    over = float(np.max(template.with_coefficients(step)(s) / dp))
+    if over > 1.0:
+        step = step / over
+    if np.all(template.coefficients >= pb):
+        return None
+    return trimmed(template.with_coefficients(np.minimum(template.coefficients + step, pb)),
+                   (pa, pb), (wa, wb), radius, surface, direction)
+
+
+#: A curved pass is trimmed where it lies within this fraction of the region's width of
+#: its far edge (the edge's own pass cuts there).
+EDGE_GAP = 1e-3
+#: Samples along a curved pass at which its trim is decided.
+TRIM_SAMPLES = 257
+
+
+def trimmed(curve, across_range, along_range, radius, surface, direction):
+    """``curve`` with its ``span`` cut back at either end where it runs within
+    ``EDGE_GAP`` of the far edge ``across_range[1]`` (the region's last pass cuts
+    there); None where nothing longer than a cutter diameter remains. A curve that
+    touches the edge only inside its span keeps its whole span.
+    """
+    pa, pb = across_range
+    s = np.linspace(*along_range, TRIM_SAMPLES)
+    inside = pb - curve(s) > EDGE_GAP * (pb - pa)
+    if not inside.any():
+        return None
+    idx = np.flatnonzero(inside)
+    i0, i1 = int(idx[0]), int(idx[-1])
+    if not inside[i0:i1 + 1].all() or (i0 == 0 and i1 == len(s) - 1):
+        return curve.with_coefficients(curve.coefficients)
+    span = (float(s[max(i0 - 1, 0)]), float(s[min(i1 + 1, len(s) - 1)]))
+    g = curve(np.linspace(*span, 33))
+    ss = np.linspace(*span, 33)
+    uv = np.stack([g, ss] if direction == "v" else [ss, g], axis=-1)
+    pts = surface.evaluate(uv[:, 0], uv[:, 1])
+    if np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)) < 2.0 * radius:
+        return None
+    return curve.with_coefficients(curve.coefficients, span)
+
+
+def blend_curves(a, b, f):
+    """The pass a fraction ``f`` of the way from ``a`` to ``b`` (floats or
+    :class:`AcrossCurve` on the same knots): an inserted pass of a finish."""
+    if isinstance(a, AcrossCurve) or isinstance(b, AcrossCurve):
+        tmpl = a if isinstance(a, AcrossCurve) else b
+        ca = a.coefficients if isinstance(a, AcrossCurve) else np.full_like(tmpl.coefficients, a)
+        cb = b.coefficients if isinstance(b, AcrossCurve) else np.full_like(tmpl.coefficients, b)
+        return tmpl.with_coefficients((1.0 - f) * ca + f * cb)
+    return float(a) + f * (float(b) - float(a))
+
+
+def blend_trimmed(a, b, f, across_range, along_range, radius, surface, direction):
+    """:func:`blend_curves`, a curved result trimmed at the far edge as :func:`trimmed`
+    (None: nothing left to cut beside the edge's pass)."""
+    c = blend_curves(a, b, f)
+    if isinstance(c, AcrossCurve):
+        return trimmed(c, across_range, along_range, radius, surface, direction)
+    return c

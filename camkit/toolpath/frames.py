@@ -30,7 +30,8 @@ from camkit import options
 from camkit.geometry import dualquat as dqm
 from camkit.geometry.surface import Surface
 
-__all__ = ["PassCurve", "tool_side_sign", "local_frames", "cutter_poses", "TOOL_SIDES"]
+__all__ = ["PassCurve", "AcrossCurve", "tool_side_sign", "local_frames", "cutter_poses",
+           "TOOL_SIDES", "ACROSS_DEGREE"]
 
 #: Re-exported from :mod:`camkit.options`.
 TOOL_SIDES = options.TOOL_SIDES
@@ -55,9 +56,69 @@ def tool_side_sign(surface, tool_side=options.OPERATION_DEFAULTS["tool_side"]):
     return 1.0 if np.mean(surface.normal(u, v)[..., 2]) >= 0 else -1.0
 
 
+#: Degree of the B-spline of an iso-scallop pass (:class:`AcrossCurve`).
+ACROSS_DEGREE = 3
+
+
+@dataclass(frozen=True, eq=False)
+class AcrossCurve:
+    """The fixed parameter of a curved pass as a function of the running surface
+    parameter: ``p = g(s)``, a B-spline of degree ``ACROSS_DEGREE``; the pass is the
+    curve ``(u, v) = (g(s), s)`` (direction ``v``) or ``(s, g(s))`` (direction ``u``) in
+    the parameter plane, itself a B-spline curve there.
+
+    Attributes
+    ----------
+    knots : (n + degree + 1,) ndarray
+        Clamped knot vector over the running parameter's domain.
+    coefficients : (n,) ndarray
+        Control values of ``g``.
+    span : (float, float) or None
+        The running range the pass is cut over (None: the whole domain); a pass trimmed
+        where it runs onto the region's far edge, which a pass of its own cuts.
+    """
+
+    knots: np.ndarray
+    coefficients: np.ndarray
+    span: tuple[float, float] | None = None
+
+    @classmethod
+    def constant(cls, value, domain, spans):
+        """``g = value`` on ``domain`` with ``spans`` equal knot spans."""
+        lo, hi = domain
+        k = ACROSS_DEGREE
+        inner = np.linspace(lo, hi, spans + 1)
+        knots = np.concatenate([np.full(k, lo), inner, np.full(k, hi)])
+        return cls(knots, np.full(spans + k, float(value)))
+
+    def __call__(self, s, nu=0):
+        """``g`` (or its ``nu``-th derivative) at running parameters ``s (...)``."""
+        from scipy.interpolate import BSpline  # lazy: scipy only where passes are curved
+        s = np.asarray(s, dtype=float)
+        spline = BSpline(self.knots, self.coefficients, ACROSS_DEGREE, extrapolate=False)
+        lo, hi = self.knots[0], self.knots[-1]
+        return spline(np.clip(s, lo, hi), nu=nu)
+
+    def with_coefficients(self, c, span=None) -> AcrossCurve:
+        return AcrossCurve(self.knots, np.asarray(c, dtype=float), span)
+
+    @property
+    def is_constant(self) -> bool:
+        return bool(np.ptp(self.coefficients) == 0.0)
+
+    def as_dict(self) -> dict:
+        """``{degree, knots, coefficients}`` (``summary.json``)."""
+        return {"degree": ACROSS_DEGREE, "knots": [float(x) for x in self.knots],
+                "coefficients": [float(x) for x in self.coefficients],
+                "span": None if self.span is None else [float(x) for x in self.span]}
+
+
 @dataclass(frozen=True, eq=False)
 class PassCurve:
-    """The iso-parametric pass ``S(at, w)`` (direction ``v``) or ``S(w, at)`` (direction ``u``).
+    """The iso-parametric pass ``S(at, w)`` (direction ``v``) or ``S(w, at)`` (direction
+    ``u``); with ``across`` the curved pass ``S(g(w), w)`` or ``S(w, g(w))`` (an
+    iso-scallop pass, :class:`AcrossCurve`), ``at`` then only its label (``g`` at the
+    middle of the domain).
 
     ``w`` is the running parameter; the cutting direction is increasing ``w``. With
     ``reverse`` the pass is cut the other way: the running parameter ``w`` stands for
@@ -71,9 +132,17 @@ class PassCurve:
     at: float
     side: float
     reverse: bool = False
+    across: AcrossCurve | None = None
+
+    @property
+    def label(self) -> str:
+        """``v=0.3`` (iso-parametric) or ``v~0.3`` (curved, at its middle)."""
+        return f"{self.direction}{'~' if self.across is not None else '='}{self.at:g}"
 
     @property
     def domain(self) -> tuple[float, float]:
+        if self.across is not None and self.across.span is not None:
+            return self.across.span
         (u0, u1), (v0, v1) = self.surface.domain
         return (v0, v1) if self.direction == "v" else (u0, u1)
 
@@ -88,7 +157,7 @@ class PassCurve:
     def uv(self, w):
         """Surface parameters ``(..., 2)`` of running parameters ``w (...)``."""
         w = self.surface_parameter(w)
-        fixed = np.full_like(w, self.at)
+        fixed = np.full_like(w, self.at) if self.across is None else self.across(w)
         return np.stack([fixed, w] if self.direction == "v" else [w, fixed], axis=-1)
 
     def derivatives(self, w, order=2):
@@ -99,11 +168,21 @@ class PassCurve:
         point, dw, dww, normal : (..., 3) ndarray
         """
         uv = self.uv(w)
-        d = self.surface.derivatives(uv[..., 0], uv[..., 1], order=order)
-        if self.direction == "v":
-            dw, dww = d.sv, d.svv
-        else:
-            dw, dww = d.su, d.suu
+        d = self.surface.derivatives(uv[..., 0], uv[..., 1], order=max(order, 1))
+        if self.across is None:
+            if self.direction == "v":
+                dw, dww = d.sv, d.svv
+            else:
+                dw, dww = d.su, d.suu
+        else:  # the chain rule on S(g(s), s) (or S(s, g(s))), s the surface parameter
+            s = self.surface_parameter(w)
+            g1, g2 = self.across(s, 1)[..., None], self.across(s, 2)[..., None]
+            if self.direction == "v":
+                s_p, s_w, s_pp, s_ww = d.su, d.sv, d.suu, d.svv
+            else:
+                s_p, s_w, s_pp, s_ww = d.sv, d.su, d.svv, d.suu
+            dw = s_w + g1 * s_p
+            dww = (s_ww + 2.0 * g1 * d.suv + g1 * g1 * s_pp + g2 * s_p) if order >= 2 else None
         if self.reverse:  # d/dw of S(lo + hi - w): the first derivative turns, the second not
             dw = -dw
         normal = self.side * self.surface.normal(uv[..., 0], uv[..., 1])

@@ -25,7 +25,7 @@ from camkit.motion.rational_motion import RationalMotion
 from camkit.options import OPERATION_DEFAULTS
 from camkit.toolpath.cc_points import cc_parameters
 from camkit.toolpath.cls import PassCLs
-from camkit.toolpath.frames import PassCurve
+from camkit.toolpath.frames import AcrossCurve, PassCurve
 from camkit.toolpath.interpolation import Interpolation, LinearPath, RationalInterpolation
 from camkit.toolpath.orientation import Orientation, OrientationRules, orient
 from camkit.verify.certificate import Certificate
@@ -127,6 +127,8 @@ class PassResult:
     reverse : bool
         Cut against the surface parameter (:class:`~camkit.toolpath.frames.PassCurve`):
         the running parameters ``w`` above stand for ``lo + hi - w``.
+    across : AcrossCurve or None
+        The curve of a curved (iso-scallop) pass; ``at`` is then its label.
     """
 
     direction: str
@@ -141,6 +143,7 @@ class PassResult:
     initial_default_collision: np.ndarray
     certificate: Certificate | None = None
     reverse: bool = False
+    across: AcrossCurve | None = None
 
     @property
     def n_modifications(self) -> int:
@@ -166,7 +169,7 @@ def _check_regular(curve):
         what = ("the whole pass lies on a collapsed edge (pole)" if bad.all() else
                 "the pass runs through a degenerate point (pole or cusp)")
         raise DegenerateError(
-            f"pass {curve.direction}={curve.at:g}: {what} of the surface at (u, v)=({uv[0]:.6g}, "
+            f"pass {curve.label}: {what} of the surface at (u, v)=({uv[0]:.6g}, "
             f"{uv[1]:.6g}), point ({point[k, 0]:.6g}, {point[k, 1]:.6g}, {point[k, 2]:.6g}): the "
             f"cutting direction is undefined there")
 
@@ -186,7 +189,7 @@ def _infeasible(curve, w, ori: Orientation, idx, rules: OrientationRules, verifi
         what = ("gouges" if ori.gouge[idx] > ori.collision[idx] else "collides") + \
             f" by {max(ori.gouge[idx], ori.collision[idx]):.4g}"
     return InfeasibleError(
-        f"pass {curve.direction}={curve.at:g}: no gouge-free, collision-free posture at CC "
+        f"pass {curve.label}: no gouge-free, collision-free posture at CC "
         f"(u, v)=({uv[0]:.6g}, {uv[1]:.6g}), point ({pt[0]:.6g}, {pt[1]:.6g}, {pt[2]:.6g}) "
         f"within max_lead={rules.max_lead:g} and max_tilt={rules.max_tilt:g} deg: the default "
         f"posture {what}")
@@ -242,7 +245,7 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
                             int(pf.sum()), int(ff.sum()), check.hull_flags))
         history.append((path, check.x[pf], check.fit_w[ff]))
         if progress:
-            progress(f"pass {curve.direction}={curve.at:g} round {it}: {len(cls)} CLs, "
+            progress(f"pass {curve.label} round {it}: {len(cls)} CLs, "
                      f"max gouge {check.max_gouge:.3g}, max deviation {check.max_deviation:.3g}, "
                      f"{int(pf.sum())} gouging/colliding poses, {int(ff.sum())} points out of "
                      f"tolerance")
@@ -250,7 +253,7 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         if check.ok and isinstance(path, RationalMotion):
             certificate = verifier.certify(path)
             if progress:
-                progress(f"pass {curve.direction}={curve.at:g} round {it}: "
+                progress(f"pass {curve.label} round {it}: "
                          + _certificate_line(certificate))
         decided = (not settings.correct or
                    (check.ok and (settings.verification == "sampled" or certificate is None
@@ -259,7 +262,7 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
             break
         if it == settings.max_iterations:
             raise InfeasibleError(
-                f"pass {curve.direction}={curve.at:g}: the verify-and-modify loop did not "
+                f"pass {curve.label}: the verify-and-modify loop did not "
                 f"converge in max_iterations={settings.max_iterations}: "
                 + (_worst(curve, check) if not check.ok else _certificate_line(certificate)))
         if check.ok:  # sampled checks pass, the certificate does not: refine where it fails
@@ -272,7 +275,7 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
             cls = _smooth(curve, cls, verifier, accept)
     return PassResult(curve.direction, float(curve.at), cls.on(curve).aligned(), path, check,
                       tuple(rounds), tuple(history), initial_w, g0, c0, certificate,
-                      curve.reverse)
+                      curve.reverse, curve.across)
 
 
 def _certificate_line(c: Certificate) -> str:
