@@ -6,7 +6,8 @@ Run by hand::
 
 For each scallop height ``h``:
 
-- **camkit**, 5-axis flat-end (radius 0.3), iso-parametric, tolerance ``min(0.01, h)``
+- **camkit**, 5-axis flat-end (radius 0.3), iso-parametric and iso-scallop
+  (``--strategies``), tolerance ``min(0.01, h)``
   (a pass may leave its tolerance along itself): passes of the first guess and
   after measuring, CLs, GOTOs, the largest measured scallop, the share reached, path
   length, cutting time at the feed, the largest gouge, the wall time of ``camkit.run``;
@@ -44,10 +45,11 @@ R, L = 0.3, 3.0
 TOL, GOUGE = 0.01, 0.001
 
 
-def config(h, out):
+def config(h, out, strategy="isoparametric"):
     return {"name": f"paper-finish-{h:g}", "surface": str(SURFACE),
             "cutter": {"radius": R, "length": L},
             "operation": {"direction": "v", "stepover": {"scallop": h}, "cc_tolerance": 0.05,
+                          "strategy": strategy,
                           "tolerance": min(TOL, h), "gouge_tolerance": min(GOUGE, h)},
             "output": {"dir": str(out), "report": False}}
 
@@ -114,6 +116,7 @@ def main(argv=None):
     ap.add_argument("--scallops", default="0.01,0.002")
     ap.add_argument("--no-camkit", action="store_true")
     ap.add_argument("--no-ocl", action="store_true")
+    ap.add_argument("--strategies", default="isoparametric,isoscallop")
     args = ap.parse_args(argv)
     print("| program | h | passes | CLs | path length | s | verify: max gouge | max left | "
           "left > tol | not machined | notes |")
@@ -121,14 +124,15 @@ def main(argv=None):
     for h in (float(x) for x in args.scallops.split(",")):
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
-            if not args.no_camkit:
+            for strategy in ([] if args.no_camkit else args.strategies.split(",")):
                 t = time.perf_counter()
-                res = camkit.run(config(h, tmp / "camkit"))
+                res = camkit.run(config(h, tmp / strategy, strategy))
                 dt = time.perf_counter() - t
                 f = res.summary["surface_finish"]
                 p = res.summary["passes"]
-                ver = verify(tmp / "camkit" / "toolpath.apt", "flat_end", tmp / "v1", min(TOL, h))
-                _row("camkit 5-axis flat-end", h, f["passes"], sum(q["n_cl"] for q in p),
+                ver = verify(tmp / strategy / "toolpath.apt", "flat_end", tmp / f"v-{strategy}",
+                             min(TOL, h))
+                _row(f"camkit 5-axis flat-end, {strategy}", h, f["passes"], sum(q["n_cl"] for q in p),
                      f["path_length"], dt, ver,
                      f" first guess {f['first_guess_passes']}, measured scallop "
                      f"{f['max_scallop']:.4g}, reached {100 * f['covered_fraction']:.0f} % |")

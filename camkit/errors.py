@@ -47,9 +47,20 @@ class InputError(CamkitError, ValueError):
 
 
 class InfeasibleError(CamkitError):
-    """The geometry cannot be machined safely (no gouge-free, collision-free posture)."""
+    """The geometry cannot be machined safely (no gouge-free, collision-free posture).
+
+    ``at_s``: where a pass is blocked, as the surface parameter along it (None when the
+    error is not at one CC point); ``blocked``: the surface parameters of all its CC
+    points without a posture (None: only ``at_s`` is known). With ``on_infeasible: skip``
+    the pass is cut where it can be (:func:`camkit.pipeline._plan_one`).
+    """
 
     exit_code = 3
+
+    def __init__(self, message: str, at_s: float | None = None, blocked=None):
+        super().__init__(message)
+        self.at_s = at_s
+        self.blocked = blocked
 
 
 class DegenerateError(InfeasibleError):

@@ -310,30 +310,97 @@ def run_context(config: PipelineConfig, progress: bool = False,
     return RunContext(config, verifier, settings, interpolation, apt_tol, patch)
 
 
+#: A blocked pass is cut in at most this many attempts (its pieces, and theirs).
+MAX_PIECE_PLANS = 12
+#: A piece of a blocked pass shorter than this many cutter radii is not cut.
+MIN_PIECE_RADII = 2.0
+#: A blocked pass is cut up to this many cutter radii either side of each CC point
+#: without a posture (a piece blocked again near its end loses as much again).
+BLOCK_GAP_RADII = 0.5
+
+
 def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
     """Plan, verify and sample one pass (cut against the parameter with ``reverse``; a
-    curved pass along ``across``, ``at`` its label): ``(PassOutcome or skipped dict,
-    stage times)``."""
+    curved pass along ``across``, ``at`` its label): ``(pieces, skipped, stage times)``.
+
+    ``pieces``: the planned :class:`PassOutcome` s in cutting order, one for a pass
+    planned whole. With ``on_infeasible: skip`` a pass blocked at some CC points (no
+    posture: another patch, a fixture, the machine's limits) is cut where it can be: each
+    run of CC points that have a posture becomes a piece of the pass (its curve's
+    ``span``), planned in turn (pieces shorter than ``MIN_PIECE_RADII`` radii are not
+    cut, ``MAX_PIECE_PLANS`` attempts at most); ``skipped`` has a record for each blocked
+    attempt (``reason``, ``across`` with its ``span``).
+    """
+    op, v = ctx.config.operation, ctx.verifier
+    times = {"plan": 0.0, "post": 0.0}
+    queue, pieces, skipped = [across], [], []
+    attempts = 0
+    while queue and attempts < MAX_PIECE_PLANS:
+        shape = queue.pop(0)
+        attempts += 1
+        curve = PassCurve(ctx.surface, op.direction, float(at), v.side, bool(reverse), shape)
+        try:
+            pieces.append(_plan_piece(ctx, curve, progress, times))
+            continue
+        except InfeasibleError as e:
+            # a whole-surface finish skips a degenerate pass (a pole) with a note: the
+            # strip beside it is measured with the passes around it
+            if op.on_infeasible != "skip" and not (op.stepover and isinstance(e, DegenerateError)):
+                raise
+            _say(progress, f"skipped: {e}")
+            skipped.append({"direction": op.direction, "at": float(at), "reverse": bool(reverse),
+                            "patch": ctx.surface.name, "reason": str(e),
+                            "across": None if shape is None else shape.as_dict()})
+            if not isinstance(e, DegenerateError):
+                queue += _pieces(curve, e, v.cutter.radius)
+    run = 1 if op.direction == "v" else 0   # cutting order: along the running parameter
+    return sorted(pieces, key=lambda o: o.result.cls.uv[0, run], reverse=bool(reverse)), \
+        skipped, times
+
+
+def _pieces(curve: PassCurve, e: InfeasibleError, radius):
+    """The shapes (:class:`AcrossCurve` with a ``span``) of the parts of a blocked pass
+    that may still be cut: the pass without ``BLOCK_GAP_RADII`` radii either side of
+    each blocked CC point, each part at least ``MIN_PIECE_RADII`` radii long."""
+    lo, hi = sorted(map(float, curve.surface_parameter(np.array(curve.domain))))
+    blocked = e.blocked if e.blocked is not None else ([] if e.at_s is None else [e.at_s])
+    if len(blocked) == 0:
+        return []
+    sb = np.sort(np.asarray(blocked, dtype=float))
+    w = curve.surface_parameter(sb)   # the map s <-> w is its own inverse
+    speed = np.linalg.norm(curve.derivatives(np.clip(w, *curve.domain), order=1)[1], axis=1)
+    gap = BLOCK_GAP_RADII * radius / np.maximum(speed, np.finfo(float).tiny)
+    starts = np.concatenate([[lo], sb + gap])
+    ends = np.concatenate([sb - gap, [hi]])
+    base = curve.across or AcrossCurve.constant(curve.at, _along_domain(curve), 1)
+    out = []
+    for a, b in zip(starts, ends, strict=True):
+        a, b = max(float(a), lo), min(float(b), hi)
+        if b <= a:
+            continue
+        ss = np.linspace(a, b, 17)
+        g = base(ss)
+        uv = np.stack([g, ss] if curve.direction == "v" else [ss, g], axis=-1)
+        pts = curve.surface.evaluate(uv[:, 0], uv[:, 1])
+        if np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)) >= MIN_PIECE_RADII * radius:
+            out.append(base.with_coefficients(base.coefficients, (a, b)))
+    return out
+
+
+def _along_domain(curve: PassCurve):
+    (u0, u1), (v0, v1) = curve.surface.domain
+    return (v0, v1) if curve.direction == "v" else (u0, u1)
+
+
+def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutcome:
+    """Plan, verify and sample the pass ``curve`` (adds to ``times``); raises
+    :class:`InfeasibleError`."""
     op = ctx.config.operation
-    times = {}
     t = time.perf_counter()
-    curve = PassCurve(ctx.surface, op.direction, float(at), ctx.verifier.side, bool(reverse),
-                      across)
     band = ctx.verifier.for_pass(curve)
-    try:
-        res = plan_pass(curve, band, ctx.settings, ctx.interpolation,
-                        progress=(lambda m: _say(progress, m)) if progress else None)
-    except InfeasibleError as e:
-        # a whole-surface finish skips a degenerate pass (a pole) with a note: the strip
-        # beside it is measured with the passes around it
-        if op.on_infeasible != "skip" and not (op.stepover and isinstance(e, DegenerateError)):
-            raise
-        _say(progress, f"skipped: {e}")
-        times["plan"] = time.perf_counter() - t
-        return {"direction": op.direction, "at": float(at), "reverse": bool(reverse),
-                "patch": ctx.surface.name, "reason": str(e),
-                "across": None if across is None else across.as_dict()}, times
-    times["plan"] = time.perf_counter() - t
+    res = plan_pass(curve, band, ctx.settings, ctx.interpolation,
+                    progress=(lambda m: _say(progress, m)) if progress else None)
+    times["plan"] += time.perf_counter() - t
     t = time.perf_counter()
     x = machine_samples(res.motion, band.cutter.radius, ctx.apt_tol)
     tips, axes = res.motion.tip_axis(x)
@@ -355,9 +422,9 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
         mp = machine_pass(ctx.config.machine, ctx.config.output.gcode, res.motion, x, band, curve,
                           ctx.apt_tol, apt_limits, APT_CHECK_SAMPLES, len(res.check.fit_w) - 1,
                           label=f"pass {curve.label}")
-    times["post"] = time.perf_counter() - t
+    times["post"] += time.perf_counter() - t
     return PassOutcome(res, x, tips, axes, apt_check, band.fcl_swept_bottom, mp,
-                       ctx.surface.name), times
+                       ctx.surface.name)
 
 
 #: Per worker process: the contexts of the config it planned last, by patch (FCL objects
@@ -470,10 +537,11 @@ def _plan_passes(ctx: RunContext, executor, progress, stages: _Stages, passes, s
             _say(progress, f"pass {i + 1}/{len(futures)} ({where}{op.direction}{mark}"
                            f"{passes[i][0]:g}) planned")
     outcomes, skipped = [], []
-    for item, times in results:
+    for pieces, sk, times in results:
         for k, v in times.items():
             stages.times[k] = stages.times.get(k, 0.0) + v
-        (outcomes if isinstance(item, PassOutcome) else skipped).append(item)
+        outcomes += pieces
+        skipped += sk
     return outcomes, skipped
 
 
@@ -505,7 +573,7 @@ def _scallop_sequence(ctx: RunContext, executor, progress, stages: _Stages, regi
     constant scallop from the previous one as planned
     (:func:`~camkit.toolpath.finish.next_scallop_curve`), planned in turn, until one
     reaches the far edge, which gets its own pass. Returns ``(shapes by at, planned by
-    (at, reverse), skipped)``."""
+    (at, reverse): its pieces, skipped)``."""
     op, v = ctx.config.operation, ctx.verifier
     lo, hi = region[0 if op.direction == "v" else 1]
     span = hi - lo
@@ -515,7 +583,7 @@ def _scallop_sequence(ctx: RunContext, executor, progress, stages: _Stages, regi
         k = len(shapes) - 1
         key = (_label(prev), op.order == "zigzag" and k % 2 == 1)
         new, sk = _plan_passes(ctx, executor, progress, stages, [key], shapes)
-        planned.update({(o.result.at, o.result.reverse): o for o in new})
+        planned[key] = new
         skipped += sk
         if prev == float(hi):
             return shapes, planned, skipped
@@ -523,7 +591,7 @@ def _scallop_sequence(ctx: RunContext, executor, progress, stages: _Stages, regi
             raise InfeasibleError(f"more than {MAX_INITIAL_PASSES} iso-scallop passes for "
                                   f"scallop {op.stepover:g}")
         nxt = next_scallop_curve(ctx.surface, op.direction, region, op.stepover,
-                                 v.cutter.radius, v.side, prev, new[0].result if new else None,
+                                 v.cutter.radius, v.side, prev, [o.result for o in new],
                                  op.lead, op.tilt)
         if nxt is None or float(nxt.coefficients.min()) >= hi - MIN_PASS_GAP * span:
             nxt = float(hi)  # the far edge: an iso-parametric pass on it
@@ -531,15 +599,16 @@ def _scallop_sequence(ctx: RunContext, executor, progress, stages: _Stages, regi
         prev = nxt
 
 
-def _strip_passes(a, b, last, shapes):
-    """The passes whose cuts a strip between ``a`` and ``b`` is measured on: both, and
-    the region's last pass where either is trimmed at the far edge (beyond the trim the
-    strip reaches that edge, whose pass cuts it)."""
-    out = [a.result, b.result]
-    if last not in (a, b) and any(isinstance(x, AcrossCurve) and x.span is not None
-                                  for x in (shapes[a.result.at], shapes[b.result.at])):
-        out.append(last.result)
-    return out
+def _strip_passes(ka, kb, klast, planned, shapes):
+    """The passes whose cuts a strip between the passes ``ka`` and ``kb`` (keys
+    ``(at, reverse)``) is measured on: all their pieces, and the region's last pass's
+    where either is trimmed at the far edge (beyond the trim the strip reaches that edge,
+    whose pass cuts it)."""
+    keys = [ka, kb]
+    if klast not in keys and any(isinstance(shapes[k[0]], AcrossCurve) and
+                                 shapes[k[0]].span is not None for k in keys):
+        keys.append(klast)
+    return [o.result for k in keys for o in planned[k]]
 
 
 def _finish(ctx: RunContext, executor, progress, stages: _Stages):
@@ -573,8 +642,8 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
         _say(progress, f"stepover{where}: {len(first)} passes for scallop {h:g} (first guess)")
     n_first = len(shapes)
     ats, measured = sorted(shapes), {}
-    dead = {s_["at"] for s_ in skipped}
-    plans = len(planned) + len(skipped)
+    dead = {k[0] for k, g in planned.items() if not g}
+    plans = len(planned)
     for _ in range(MAX_FINISH_ROUNDS):
         while True:  # every live position planned in the direction its place asks for
             wanted = _in_order([a for a in ats if a not in dead], op.order)
@@ -583,19 +652,20 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
                 break
             new, sk = _plan_passes(ctx, executor, progress, stages, todo, shapes)
             plans += len(todo)
-            planned.update({(o.result.at, o.result.reverse): o for o in new})
-            dead.update(s_["at"] for s_ in sk)
+            for k in todo:  # a pass's pieces (none: skipped whole, its position dead)
+                planned[k] = [o for o in new if (o.result.at, o.result.reverse) == k]
+                if not planned[k]:
+                    dead.add(k[0])
             skipped += sk
-        outcomes = [planned[k] for k in wanted]
         inserts = []
-        for a, b in zip(outcomes[:-1], outcomes[1:], strict=True):
-            key = ((a.result.at, a.result.reverse), (b.result.at, b.result.reverse))
-            sa, sb = shapes[a.result.at], shapes[b.result.at]
-            if key not in measured:
-                measured[key] = strip_scallop(ctx.surface, op.direction, v.side, v.cutter.radius,
-                                              sa, sb, _strip_passes(a, b, outcomes[-1], shapes))
+        for ka, kb in zip(wanted[:-1], wanted[1:], strict=True):
+            sa, sb = shapes[ka[0]], shapes[kb[0]]
+            if (ka, kb) not in measured:
+                measured[ka, kb] = strip_scallop(
+                    ctx.surface, op.direction, v.side, v.cutter.radius, sa, sb,
+                    _strip_passes(ka, kb, wanted[-1], planned, shapes))
             wide = _gap(sa, sb, along) > MIN_PASS_GAP * span
-            st = measured[key]
+            st = measured[ka, kb]
             whole = st.reached >= st.points * (1.0 - AREA_REL)
             if (st.scallop > h or not whole) and wide:
                 # the scallop grows as the square of the spacing: k strips of a k-th each
@@ -611,17 +681,18 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
         _say(progress, f"stepover: {len(inserts)} passes inserted where the scallop exceeds {h:g}")
         shapes.update({_label(x): x for x in inserts})
         ats = sorted(shapes)
-    strips = [measured.get(((a.result.at, a.result.reverse), (b.result.at, b.result.reverse)))
-              for a, b in zip(outcomes[:-1], outcomes[1:], strict=True)]
-    strips = [s_ for s_ in strips if s_ is not None]
+    strips = [measured[ka, kb] for ka, kb in zip(wanted[:-1], wanted[1:], strict=True)
+              if (ka, kb) in measured]
+    outcomes = [o for k in wanted for o in planned[k]]
     # where the first or last pass could not be cut on the region's edge (skipped): the
     # strip from the edge to the nearest pass that was, measured against that pass alone
-    if outcomes and _gap(lo, shapes[outcomes[0].result.at], along) > MIN_PASS_GAP * span:
+    if wanted and _gap(lo, shapes[wanted[0][0]], along) > MIN_PASS_GAP * span:
         strips.append(strip_scallop(ctx.surface, op.direction, v.side, v.cutter.radius, lo,
-                                    shapes[outcomes[0].result.at], [outcomes[0].result]))
-    if outcomes and _gap(shapes[outcomes[-1].result.at], hi, along) > MIN_PASS_GAP * span:
+                                    shapes[wanted[0][0]], [o.result for o in planned[wanted[0]]]))
+    if wanted and _gap(shapes[wanted[-1][0]], hi, along) > MIN_PASS_GAP * span:
         strips.append(strip_scallop(ctx.surface, op.direction, v.side, v.cutter.radius,
-                                    shapes[outcomes[-1].result.at], hi, [outcomes[-1].result]))
+                                    shapes[wanted[-1][0]], hi,
+                                    [o.result for o in planned[wanted[-1]]]))
     worst = max(strips, key=lambda s_: s_.scallop) if strips else None
     reached, total = sum(s_.reached for s_ in strips), sum(s_.points for s_ in strips)
     missed = np.concatenate([s_.missed_uv for s_ in strips]) if strips else np.zeros((0, 2))

@@ -286,3 +286,42 @@ def test_a_link_through_a_plate_is_rerouted_or_refused(tmp_path):
     tips, axes = non_cutting_poses(res.out_dir / "toolpath.apt")
     assert box_intrusion(tips, axes / np.linalg.norm(axes, axis=1, keepdims=True),
                          R, 0.3, lo, hi) <= 0.0
+
+
+def test_a_pass_blocked_by_a_clamp_is_cut_on_either_side_of_it(tmp_path):
+    """With ``on_infeasible: skip`` the same clamp on the pass no longer costs the whole
+    pass: the runs of CC points that have a posture become two pieces, one either side,
+    each within the tolerances; the independent box test finds no pose of either (motion
+    and APT, cutting and not) inside the clamp; the blocked part is listed with the
+    obstacle named, and what is cut reaches to within a few cutter radii of the clamp
+    (the CC point is the bottom's front rim point: behind the clamp the whole cutter
+    trails it, and must lean up over it)."""
+    surf = tmp_path / "plane.json"
+    surf.write_text(json.dumps({"name": "plane", "type": "bezier", "degree": [1, 1],
+                                "control_points": [[[-1, -2, 0], [-1, 2, 0]],
+                                                   [[1, -2, 0], [1, 2, 0]]]}))
+    lo, hi = [-0.1, -0.2, 0.0], [0.1, 0.2, 0.5]
+    path = clamp(tmp_path, lo, hi)
+    cfg = {"name": "clamped", "surface": str(surf), "cutter": {"radius": R, "length": 2.0},
+           "fixtures": [str(path)],
+           "operation": {"direction": "v", "passes": [0.5], "workers": 1, "on_infeasible": "skip"},
+           "output": {"dir": str(tmp_path / "out"), "rapid_clearance": 0.7}}
+    res = camkit.run(cfg)
+    s = res.summary
+    assert len(s["passes"]) == 2
+    spans = sorted(tuple(p["across"]["span"]) for p in s["passes"])
+    assert spans[0][0] == 0.0 and spans[1][1] == 1.0 and spans[0][1] < 0.5 < spans[1][0]
+    y = [[4 * v - 2 for v in sp] for sp in spans]          # the plane's y = 4 v - 2
+    # the near piece ends (its CC point the cutter's front) within 3 radii before the
+    # clamp's face y = -0.2; the far one starts within 4 radii after its face y = 0.2
+    # (the trailing cutter leans up over the clamp there)
+    assert -0.2 - 3 * R < y[0][1] <= -0.2
+    assert 0.2 < y[1][0] < 0.2 + 4 * R
+    assert all(p["max_obstacle_contact"] == 0.0 and p["max_gouge"] <= 0.001 for p in s["passes"])
+    assert s["skipped"] and all("clamp.stl" in k["reason"] for k in s["skipped"])
+    for r in res.passes:
+        assert box_intrusion(r.tips, r.axes, R, 2.0, lo, hi) <= 0.0
+    for tips, axes in (ind.poses_from_apt(res.out_dir / "toolpath.apt", per_move=16)
+                       + [non_cutting_poses(res.out_dir / "toolpath.apt")]):
+        assert box_intrusion(tips, axes / np.linalg.norm(axes, axis=1, keepdims=True),
+                             R, 2.0, lo, hi) <= 0.0

@@ -27,7 +27,7 @@ def test_next_curve_is_one_formula_strip_from_the_previous():
     s = surface_from_dict(surfaces.convex_cone())
     side = tool_side_sign(s)
     h, lead = 0.005, 5.0
-    nxt = next_scallop_curve(s, "v", REGION, h, R, side, 0.0, None, lead, 0.0)
+    nxt = next_scallop_curve(s, "v", REGION, h, R, side, 0.0, [], lead, 0.0)
     assert isinstance(nxt, AcrossCurve) and nxt.span is None
     w = np.linspace(0.0, 1.0, 41)
     kappa, speed = _cross_feed(s, "v", np.zeros_like(w), w, side)

@@ -233,7 +233,8 @@ ROUND_SAMPLES = 24
 def _pass_uv(r, surface, w):
     """Surface parameters ``(k, 2)`` of running parameters ``w`` along pass ``r`` (a
     PassResult; cut back with ``reverse``), as its :class:`PassCurve` maps them."""
-    curve = PassCurve(surface, r.direction, float(r.at), 1.0, bool(getattr(r, "reverse", False)))
+    curve = PassCurve(surface, r.direction, float(r.at), 1.0, bool(getattr(r, "reverse", False)),
+                      getattr(r, "across", None))
     return curve.uv(np.asarray(w, float))
 
 

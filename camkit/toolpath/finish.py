@@ -217,20 +217,21 @@ WIDTH_WINDOW = 5
 MIN_STEP_FRACTION = 0.25
 
 
-def next_scallop_curve(surface, direction, region, scallop, radius, side, prev, result,
+def next_scallop_curve(surface, direction, region, scallop, radius, side, prev, results,
                        lead, tilt):
     """The next iso-scallop pass beyond ``prev``: offset across the feed by the local
-    strip width (paper-free: the issue's constant-scallop step), fitted as a B-spline.
+    strip width (beyond the paper: a constant-scallop step), fitted as a B-spline.
 
     At ``ALONG_SAMPLES`` points of the previous pass the strip width
     :func:`~camkit.toolpath.stepover.strip_width` is taken with that pass's own planned
     posture there (its CLs' lead and tilt, interpolated; the default ``lead``, ``tilt``
-    if it was not planned) and the surface's normal curvature across its feed, at
-    ``FIRST_GUESS_FRACTION`` of it and its smallest over ``WIDTH_WINDOW`` samples, then
-    turned into a step of the fixed parameter ``dp = width / |S_p x T|``. The step is
-    fitted by least squares as a cubic B-spline on ``ACROSS_SPANS`` spans, its control
-    steps kept at least ``MIN_STEP_FRACTION`` of the smallest ``dp`` (the passes never
-    cross), and scaled down wherever it overshoots ``dp``; the curve's control values are
+    if it was not planned, and beyond the ends of its pieces) and the surface's normal
+    curvature across its feed, at ``FIRST_GUESS_FRACTION`` of it and its smallest over
+    ``WIDTH_WINDOW`` samples, then turned into a step of the fixed parameter
+    ``dp = width / |S_p x T|``. The step is fitted by least squares as a cubic B-spline
+    on ``ACROSS_SPANS`` spans, its control steps kept at least ``MIN_STEP_FRACTION`` of
+    the smallest ``dp`` (the passes never cross), and scaled down wherever it overshoots
+    ``dp``; the curve's control values are
     clipped to the region (a B-spline lies within its control values' range).
 
     Parameters
@@ -242,8 +243,9 @@ def next_scallop_curve(surface, direction, region, scallop, radius, side, prev, 
     side : float
     prev : float or AcrossCurve
         The previous pass's fixed parameter.
-    result : PassResult or None
-        The previous pass as planned (None: skipped; the default posture is used).
+    results : list of PassResult
+        The previous pass as planned (its pieces; empty: skipped, the default posture is
+        used).
     lead, tilt : float
         Default posture, degrees.
 
@@ -260,13 +262,13 @@ def next_scallop_curve(surface, direction, region, scallop, radius, side, prev, 
     template = prev if isinstance(prev, AcrossCurve) else \
         AcrossCurve.constant(prev, (wa, wb), ACROSS_SPANS)
     p = template(s)
-    if result is not None:
-        sc = result.cls.uv[:, 1 if direction == "v" else 0]
+    lead_s, tilt_s = np.full_like(s, lead), np.full_like(s, tilt)
+    for r in results:
+        sc = r.cls.uv[:, 1 if direction == "v" else 0]
         order = np.argsort(sc)
-        lead_s = np.interp(s, sc[order], result.cls.lead[order])
-        tilt_s = np.interp(s, sc[order], result.cls.tilt[order])
-    else:
-        lead_s, tilt_s = np.full_like(s, lead), np.full_like(s, tilt)
+        on = (s >= sc.min()) & (s <= sc.max())
+        lead_s[on] = np.interp(s[on], sc[order], r.cls.lead[order])
+        tilt_s[on] = np.interp(s[on], sc[order], r.cls.tilt[order])
     with np.errstate(divide="ignore", invalid="ignore"):  # a pole: no normal, no speed
         kappa, speed = _cross_feed(surface, direction, p, s, side, template(s, 1))
         width = strip_width(scallop, radius, lead_s, tilt_s, kappa)

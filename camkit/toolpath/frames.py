@@ -117,8 +117,8 @@ class AcrossCurve:
 class PassCurve:
     """The iso-parametric pass ``S(at, w)`` (direction ``v``) or ``S(w, at)`` (direction
     ``u``); with ``across`` the curved pass ``S(g(w), w)`` or ``S(w, g(w))`` (an
-    iso-scallop pass, :class:`AcrossCurve`), ``at`` then only its label (``g`` at the
-    middle of the domain).
+    iso-scallop pass, :class:`AcrossCurve`; ``at`` then only its label, the mean control
+    value), or a piece of either over the ``span`` of its ``across``.
 
     ``w`` is the running parameter; the cutting direction is increasing ``w``. With
     ``reverse`` the pass is cut the other way: the running parameter ``w`` stands for
@@ -136,8 +136,12 @@ class PassCurve:
 
     @property
     def label(self) -> str:
-        """``v=0.3`` (iso-parametric) or ``v~0.3`` (curved, at its middle)."""
-        return f"{self.direction}{'~' if self.across is not None else '='}{self.at:g}"
+        """``v=0.3`` (iso-parametric) or ``v~0.3`` (curved; ``at`` its label), with the
+        running range of a piece: ``v=0.3 [0.1, 0.6]``."""
+        curved = self.across is not None and not self.across.is_constant
+        piece = ("" if self.across is None or self.across.span is None else
+                 f" [{self.across.span[0]:.4g}, {self.across.span[1]:.4g}]")
+        return f"{self.direction}{'~' if curved else '='}{self.at:g}{piece}"
 
     @property
     def domain(self) -> tuple[float, float]:

@@ -192,7 +192,7 @@ def _infeasible(curve, w, ori: Orientation, idx, rules: OrientationRules, verifi
         f"pass {curve.label}: no gouge-free, collision-free posture at CC "
         f"(u, v)=({uv[0]:.6g}, {uv[1]:.6g}), point ({pt[0]:.6g}, {pt[1]:.6g}, {pt[2]:.6g}) "
         f"within max_lead={rules.max_lead:g} and max_tilt={rules.max_tilt:g} deg: the default "
-        f"posture {what}")
+        f"posture {what}", at_s=float(curve.surface_parameter(w[idx])))
 
 
 def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
@@ -230,7 +230,9 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
     ori = orient(curve, w, verifier, accept, rules, correct=settings.correct)
     initial_w, g0, c0 = w.copy(), ori.default_gouge, ori.default_collision
     if settings.correct and not ori.feasible.all():
-        raise _infeasible(curve, w, ori, int(np.flatnonzero(~ori.feasible)[0]), rules, verifier)
+        e = _infeasible(curve, w, ori, int(np.flatnonzero(~ori.feasible)[0]), rules, verifier)
+        e.blocked = np.sort(curve.surface_parameter(w[~ori.feasible]))
+        raise e
     cls = PassCLs.at(curve, w, ori.lead, ori.tilt, ori.poses)
     if settings.correct and settings.smooth:
         cls = _smooth(curve, cls, verifier, accept)
@@ -264,7 +266,8 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
             raise InfeasibleError(
                 f"pass {curve.label}: the verify-and-modify loop did not "
                 f"converge in max_iterations={settings.max_iterations}: "
-                + (_worst(curve, check) if not check.ok else _certificate_line(certificate)))
+                + (_worst(curve, check, path, verifier) if not check.ok
+                   else _certificate_line(certificate)))
         if check.ok:  # sampled checks pass, the certificate does not: refine where it fails
             new_w = _at_motion(curve, interpolation, path, cls, radius,
                                np.array([certificate.worst_x]))
@@ -340,12 +343,25 @@ def _smooth(curve, cls: PassCLs, verifier: Verifier, accept) -> PassCLs:
     return cls
 
 
-def _worst(curve, check):
-    """One line on the worst remaining problem of a check."""
+def _obstacle_near(path, x, verifier):
+    """The name of the obstacle nearest the tool at motion parameter ``x`` (its contact
+    may lie between samples: the tool grown by a radius is asked), or None."""
+    if verifier is None or verifier.obstacles is None or not hasattr(path, "matrices"):
+        return None
+    m = np.asarray(path.matrices(np.array([x])), float).reshape(-1, 4, 4)
+    _, at = verifier.obstacles.depth(m, verifier.cutter, verifier.cutter.radius)
+    return verifier.obstacles.name_at(at[0]) if np.all(np.isfinite(at[0])) else None
+
+
+def _worst(curve, check, path=None, verifier=None):
+    """One line on the worst remaining problem of a check (the obstacle named when
+    ``path`` and ``verifier`` are given)."""
     c, lim = check.checks, check.limits
     if (c.obstacle > 0.0).any():
         k = int(np.argmax(c.obstacle))
-        return f"the tool touches an obstacle ({c.obstacle[k]:.3g} deep) at motion parameter {check.x[k]:.4g}"
+        name = _obstacle_near(path, float(check.x[k]), verifier)
+        return (f"the tool touches an obstacle{f' ({name})' if name else ''} "
+                f"({c.obstacle[k]:.3g} deep) at motion parameter {check.x[k]:.4g}")
     if check.pose_fails.any():
         k = int(np.argmax(np.maximum(c.gouge, c.collision)))
         kind, depth = (("gouge", c.gouge[k]) if c.gouge[k] >= c.collision[k]
