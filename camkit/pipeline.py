@@ -48,7 +48,7 @@ from camkit.toolpath.finish import (
 )
 from camkit.toolpath.frames import AcrossCurve, PassCurve, tool_side_sign
 from camkit.toolpath.interpolation import RationalInterpolation
-from camkit.toolpath.links import plan_links
+from camkit.toolpath.links import escape, plan_links
 from camkit.toolpath.orientation import OrientationRules
 from camkit.toolpath.plan import CL_GOUGE_FRACTION, PassResult, PassSettings, plan_pass
 from camkit.verify.motion_check import Limits, MotionCheck
@@ -340,7 +340,12 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
         attempts += 1
         curve = PassCurve(ctx.surface, op.direction, float(at), v.side, bool(reverse), shape)
         try:
-            pieces.append(_plan_piece(ctx, curve, progress, times))
+            piece = _plan_piece(ctx, curve, progress, times)
+            if shape is not across:  # a piece beside an obstacle: can the tool get in and out?
+                why = _escape(ctx, piece)
+                if why is not None:
+                    raise InfeasibleError(f"pass {curve.label}: {why}")
+            pieces.append(piece)
             continue
         except InfeasibleError as e:
             # a whole-surface finish skips a degenerate pass (a pole) with a note: the
@@ -356,6 +361,16 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
     run = 1 if op.direction == "v" else 0   # cutting order: along the running parameter
     return sorted(pieces, key=lambda o: o.result.cls.uv[0, run], reverse=bool(reverse)), \
         skipped, times
+
+
+def _escape(ctx: RunContext, o: PassOutcome):
+    """Why the tool cannot get from the safe plane into the pass ``o`` and back
+    (:func:`camkit.toolpath.links.escape`), or None."""
+    op, v = ctx.config.operation, ctx.verifier
+    uv = o.result.cls.uv[[0, -1]]
+    limits = Limits(deviation=op.tolerance, gouge=op.gouge_tolerance)
+    return escape((o.tips, o.axes, v.side * v.surface.normal(uv[:, 0], uv[:, 1])), v,
+                  ctx.config.output.rapid_clearance, limits, PASS_REACH * v.cutter.radius)
 
 
 def _pieces(curve: PassCurve, e: InfeasibleError, radius):
@@ -407,7 +422,7 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
     axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
     apt_limits = Limits(deviation=op.tolerance, gouge=op.gouge_tolerance)
     apt_check = band.verify_polyline(tips, axes, curve, APT_CHECK_SAMPLES,
-                                     len(res.check.fit_w) - 1, apt_limits)
+                                     len(res.check.fit_w) - 1, apt_limits, ctx.apt_tol)
     if not apt_check.ok:
         missed = int(np.count_nonzero(~np.isfinite(apt_check.fit_h)))
         unreached = f", {missed} design points not reached by the bottom face" if missed else ""
@@ -643,6 +658,8 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     n_first = len(shapes)
     ats, measured = sorted(shapes), {}
     dead = {k[0] for k, g in planned.items() if not g}
+    blocked = {s_["at"] for s_ in skipped}   # positions with a blocked attempt
+    no_split = set()                          # inserted beside a blocked pass: not again
     plans = len(planned)
     for _ in range(MAX_FINISH_ROUNDS):
         while True:  # every live position planned in the direction its place asks for
@@ -657,6 +674,7 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
                 if not planned[k]:
                     dead.add(k[0])
             skipped += sk
+            blocked.update(s_["at"] for s_ in sk)
         inserts = []
         for ka, kb in zip(wanted[:-1], wanted[1:], strict=True):
             sa, sb = shapes[ka[0]], shapes[kb[0]]
@@ -667,15 +685,23 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
             wide = _gap(sa, sb, along) > MIN_PASS_GAP * span
             st = measured[ka, kb]
             whole = st.reached >= st.points * (1.0 - AREA_REL)
-            if (st.scallop > h or not whole) and wide:
+            # beside a blocked pass what no pass reaches is the obstacle's doing: such a
+            # strip is split for its reached scallop only, and once
+            near_block = ka[0] in blocked or kb[0] in blocked
+            again = near_block and (ka[0] in no_split or kb[0] in no_split)
+            if (st.scallop > h or not (whole or near_block)) and wide and not again:
                 # the scallop grows as the square of the spacing: k strips of a k-th each
                 # (a strip not wholly reached as if its scallop were MAX_SPLIT^2 h)
-                got = st.scallop if whole else np.inf
+                got = st.scallop if whole or near_block else np.inf
                 k = int(np.ceil(np.sqrt(min(got, MAX_SPLIT ** 2 * h) / h)))
                 k = max(2, k)
-                inserts += [c for c in (blend_trimmed(sa, sb, j / k, (lo, hi), along[[0, -1]],
-                                                      v.cutter.radius, ctx.surface, op.direction)
-                                        for j in range(1, k)) if c is not None]
+                new_passes = [c for c in (blend_trimmed(sa, sb, j / k, (lo, hi), along[[0, -1]],
+                                                        v.cutter.radius, ctx.surface,
+                                                        op.direction)
+                                          for j in range(1, k)) if c is not None]
+                if near_block:
+                    no_split.update(_label(c) for c in new_passes)
+                inserts += new_passes
         if not inserts:
             break
         _say(progress, f"stepover: {len(inserts)} passes inserted where the scallop exceeds {h:g}")

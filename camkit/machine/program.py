@@ -223,7 +223,8 @@ def machine_pass(machine: Machine, dialect: str, motion, x, verifier, curve, sha
         t, a = interpolate(machine, model, joints, s)
         return pose_matrices(t, a)
 
-    check = verifier.verify_path(pose_at, tips, curve, samples_per_move, fitness_samples, limits)
+    check = verifier.verify_path(pose_at, tips, curve, samples_per_move, fitness_samples, limits,
+                                 share)
     if not check.ok:
         raise InfeasibleError(
             f"{label}: the {dialect} program breaks the tolerances as the machine "

@@ -11,7 +11,8 @@ strip along it, turned into a parameter step with the largest cross-feed speed
 them on their exact swept bottom circles (:func:`camkit.verify.fitness.swept_deviation`):
 at a grid of design points between the two pass curves, the material left is the lower
 of the two heights along the normal; the strip's scallop is its largest value (``inf``
-where neither pass reaches a point). The planner inserts a pass where it exceeds the
+where neither pass reaches a point), searched again around the highest grid points (the
+cusps peak between them; ``PEAK_*``). The planner inserts a pass where it exceeds the
 limit (:func:`camkit.pipeline.plan`).
 """
 from __future__ import annotations
@@ -36,6 +37,16 @@ ACROSS_SAMPLES = 9
 #: h = 2e-3) and 11 % (concave cylinder, h = 1e-3) above h; 0.9 of the width is 0.81 of
 #: the height.
 FIRST_GUESS_FRACTION = 0.9
+#: The cusp between two passes peaks between the grid points: around the ``PEAK_POINTS``
+#: highest a ``PEAK_GRID`` square of points one grid step either way is measured, then
+#: around each best one again ``PEAK_SHRINK`` times closer, ``PEAK_ROUNDS`` rounds.
+PEAK_POINTS = 8
+PEAK_GRID = 5
+PEAK_ROUNDS = 3
+PEAK_SHRINK = 4.0
+#: The running range left unmeasured at each pass end (the lead-in/out's cutter radius)
+#: is at most this fraction of the pass.
+END_TRIM_MAX = 0.25
 #: Where a pass lies on a pole, its strip is estimated this fraction of the region
 #: beside it.
 POLE_PROBE = 1e-3
@@ -128,8 +139,8 @@ class Strip:
     left : (k,) ndarray
         Material left at each (``inf``: no pass reaches it; NaN: a pole, not measured).
     end_trim : float
-        The running parameter left unmeasured at the passes' ends (a cutter radius: the
-        lead-in/out's).
+        The running parameter left unmeasured at a pass end, the larger of the two (a
+        cutter radius, the lead-in/out's, but at most ``END_TRIM_MAX`` of the pass).
     """
 
     scallop: float
@@ -179,19 +190,30 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results):
                 (ends, fixed_parameter(pa, ends)))
     d_e = surface.derivatives(u_e, v_e, order=1)
     speed = np.linalg.norm(d_e.sv if direction == "v" else d_e.su, axis=1)
-    w = np.linspace(w0 + radius / speed[0], w1 - radius / speed[1], ALONG_SAMPLES)
+    # (at most END_TRIM_MAX of the pass each: a pass shorter than the cutter's diameter is
+    # measured over its middle half)
+    trim = np.minimum(radius / speed, END_TRIM_MAX * (w1 - w0))
+    w = np.linspace(w0 + trim[0], w1 - trim[1], ALONG_SAMPLES)
     lo, hi = fixed_parameter(pa, w), fixed_parameter(pb, w)
     P = lo[None, :] + f[:, None] * (hi - lo)[None, :]
     W = np.broadcast_to(w[None, :], P.shape)
     u, v = (P.ravel(), W.ravel()) if direction == "v" else (W.ravel(), P.ravel())
-    d = surface.derivatives(u, v, order=1)
-    n = side * np.cross(d.su, d.sv)
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    left = np.full(len(u), np.inf)
-    for r, (ws, knots) in zip(results, along, strict=True):
-        x_seed = np.interp(W.ravel(), ws, knots)
-        h, _ = swept_deviation(r.motion, radius, d.point, n, x_seed)
-        left = np.minimum(left, np.where(np.isfinite(h), h, np.inf))
+
+    def left_at(fp, ws_):
+        """Material left (lowest over the passes) at strip coordinates: the fraction
+        ``fp`` across and the running surface parameter ``ws_``; with the derivatives."""
+        pp = fixed_parameter(pa, ws_) + fp * (fixed_parameter(pb, ws_) - fixed_parameter(pa, ws_))
+        uu, vv = (pp, ws_) if direction == "v" else (ws_, pp)
+        dd = surface.derivatives(uu, vv, order=1)
+        nn = side * np.cross(dd.su, dd.sv)
+        nn /= np.linalg.norm(nn, axis=1, keepdims=True)
+        out = np.full(len(uu), np.inf)
+        for r, (ws, knots) in zip(results, along, strict=True):
+            hh, _ = swept_deviation(r.motion, radius, dd.point, nn, np.interp(ws_, ws, knots))
+            out = np.minimum(out, np.where(np.isfinite(hh), hh, np.inf))
+        return out, dd, nn, uu, vv
+
+    left, d, n, _, _ = left_at(np.broadcast_to(f[:, None], P.shape).ravel(), W.ravel())
     # each grid point stands for its share of the strip's area (a pole's points none):
     # |S_u x S_v| times the Jacobian (pb(s) - pa(s)) of (f, s) -> (p, s)
     area = np.linalg.norm(np.cross(d.su, d.sv), axis=1) \
@@ -201,10 +223,34 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results):
     reached = np.isfinite(left) & (area > 0)
     k = int(np.argmax(np.where(reached, left, -np.inf))) if reached.any() else 0
     worst = float(left[k]) if reached.any() else 0.0
+    worst_uv = (float(u[k]), float(v[k])) if reached.any() else None
+    if reached.any():  # the cusps peak between grid points: search around the highest
+        top = np.argsort(np.where(reached, left, -np.inf))[::-1][:PEAK_POINTS]
+        top = top[reached[top]]
+        fc = np.broadcast_to(f[:, None], P.shape).ravel()[top]
+        wc = W.ravel()[top]
+        df, dw = 1.0 / (ACROSS_SAMPLES + 1), (w[-1] - w[0]) / max(ALONG_SAMPLES - 1, 1)
+        off = np.linspace(-1.0, 1.0, PEAK_GRID)
+        of, ow = (a.ravel() for a in np.meshgrid(off, off, indexing="ij"))
+        for _ in range(PEAK_ROUNDS):
+            fp = np.clip(fc[:, None] + df * of[None, :], 0.0, 1.0).ravel()
+            wp = np.clip(wc[:, None] + dw * ow[None, :], w[0], w[-1]).ravel()
+            got, _, nn, uu, vv = left_at(fp, wp)
+            got = np.where(np.all(np.isfinite(nn), axis=1), got, -np.inf)   # not a pole
+            got = np.where(np.isfinite(got), got, -np.inf).reshape(len(top), -1)
+            j = np.argmax(got, axis=1)
+            fc, wc = fp.reshape(len(top), -1)[np.arange(len(top)), j], \
+                wp.reshape(len(top), -1)[np.arange(len(top)), j]
+            b = int(np.argmax(got[np.arange(len(top)), j]))
+            if got[b, j[b]] > worst:
+                worst = float(got[b, j[b]])
+                worst_uv = (float(uu.reshape(len(top), -1)[b, j[b]]),
+                            float(vv.reshape(len(top), -1)[b, j[b]]))
+            df, dw = df / PEAK_SHRINK, dw / PEAK_SHRINK
     left = np.where(area > 0, left, np.nan)   # a pole's points: not measured
-    return Strip(worst, (float(u[k]), float(v[k])) if reached.any() else None,
+    return Strip(worst, worst_uv,
                  float(area[reached].sum()), float(area.sum()), np.stack([u, v], axis=1), left,
-                 float(min(radius / speed[0], radius / speed[1])))
+                 float(trim.max()))
 
 
 #: Knot spans of an iso-scallop pass's B-spline (:class:`AcrossCurve`) over the region.

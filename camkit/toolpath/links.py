@@ -205,6 +205,49 @@ def _choose(checker, name, candidates, chain_of):
                           + "; ".join(tried) + "); change output.rapid_clearance or the pass")
 
 
+def _safe_height(verifiers, clearance, radius):
+    """The ``safe`` plane: ``clearance + r`` above the part and every obstacle (a fixture,
+    the part's other patches)."""
+    tops = [float(v.surface.control_points[..., 2].max()) for v in verifiers]
+    tops += [float(v.obstacles.vertices[:, 2].max()) for v in verifiers
+             if v.obstacles is not None and len(v.obstacles.vertices)]
+    return max(tops, default=0.0) + clearance + radius
+
+
+def escape(pass_, verifier, clearance: float, limits, reach: float) -> str | None:
+    """Whether a pass can be entered from and left to the ``safe`` plane: None when its
+    approach and retract (:func:`plan_links`) and the moves straight up from their far
+    ends to the plane are clear, else why not (one line). A pass that passes this can be
+    linked to any other one by the ``safe`` route (the plane itself is above everything).
+
+    Parameters
+    ----------
+    pass_ : (tips (m, 3), axes (m, 3), normals (2, 3))
+        As one item of :func:`plan_links`' ``passes``.
+    verifier, clearance, limits, reach
+        As :func:`plan_links`.
+    """
+    try:
+        links, _ = plan_links([pass_], verifier, clearance, limits, reach)
+    except InfeasibleError as e:
+        return str(e)
+    checker = _MoveChecker(verifier, reach, limits)
+    z_safe = _safe_height([verifier], clearance, verifier.cutter.radius)
+    ap, rt = links[0].approach, links[0].retract
+    for name, t, a in (("retract", rt.tips[-1], rt.axes[-1]), ("approach", ap.tips[0], ap.axes[0])):
+        if t[2] < z_safe:
+            top = np.array([t[0], t[1], z_safe])
+            depth, at = checker.move(t, a, top, a)
+            if depth > limits.gouge:
+                what = f"cuts in by {depth:.4g}"
+                if np.isinf(depth):
+                    near = (f" ({verifier.obstacles.name_at(t + at * (top - t))})"
+                            if verifier.obstacles is not None else "")
+                    what = f"touches an obstacle{near}"
+                return f"the move from its {name} up to the safe plane {what}"
+    return None
+
+
 def plan_links(passes, verifier, clearance: float, limits, reach: float):
     """Choose and check the non-cutting routes of a program (module notes).
 
@@ -239,8 +282,7 @@ def plan_links(passes, verifier, clearance: float, limits, reach: float):
     own = {}
     checkers = [own.setdefault(id(v), _MoveChecker(v, reach, limits)) for v in verifiers]
     r = verifiers[0].cutter.radius if verifiers else 0.0
-    z_safe = max((float(v.surface.control_points[..., 2].max()) for v in verifiers),
-                 default=0.0) + clearance + r
+    z_safe = _safe_height(verifiers, clearance, r)
     ends = []
     for i, (tips, axes, normals) in enumerate(passes):
         checker = checkers[i]

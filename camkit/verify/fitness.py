@@ -77,9 +77,11 @@ def sampled_deviation(pose_at, s, radius, points, normals):
 
     The normal line ``c + h n`` of each design point is intersected with the bottom disc
     of the pose ``pose_at(s_k)`` at every sample (plane ``(X - tip) . axis = 0`` within
-    ``radius`` of the tip); around the best sample the bracket is resampled and narrowed
-    ``REFINE_ROUNDS`` times, since between samples the tilted disc can pass lower than at
-    any of them.
+    ``radius`` of the tip); around the best sample, and around the lowest samples where
+    the rim arrives over the point (``REFINE_CANDIDATES`` brackets in all), the bracket
+    is resampled and narrowed ``REFINE_ROUNDS`` times, since between samples the tilted
+    disc can pass lower than at any of them (by ``tan(lead)`` times the spacing just after
+    the rim arrives), in a window other than the best sample's.
 
     Parameters
     ----------
@@ -99,23 +101,38 @@ def sampled_deviation(pose_at, s, radius, points, normals):
     m = pose_at(s)
     tips, axes = m[:, :3, 3], m[:, :3, 2]
     best = np.full(len(points), np.inf)
-    arg = np.zeros(len(points), dtype=int)
+    cand = np.zeros((len(points), REFINE_CANDIDATES), dtype=int)
     for j in range(0, len(points), CHUNK):  # chunks keep the (chunk, m) temporaries small
         h = _disc_heights(points[j:j + CHUNK, None], normals[j:j + CHUNK, None],
                           tips[None], axes[None], radius)
-        arg[j:j + CHUNK] = np.argmin(h, axis=1)
-        best[j:j + CHUNK] = h[np.arange(h.shape[0]), arg[j:j + CHUNK]]
-    lo = s[np.clip(arg - 2, 0, len(s) - 1)]
-    hi = s[np.clip(arg + 2, 0, len(s) - 1)]
+        rows = np.arange(h.shape[0])
+        arg = np.argmin(h, axis=1)
+        best[j:j + CHUNK] = h[rows, arg]
+        # the rim's arrivals (a sample under the disc after one that is not): the lowest
+        # height is usually just before one of them, and a point the disc covers twice
+        # (two windows) may have its lowest in the window whose samples are not
+        fin = np.isfinite(h)
+        entry = np.where(fin & ~np.concatenate([np.zeros((len(h), 1), bool), fin[:, :-1]], axis=1),
+                         h, np.inf)
+        k = REFINE_CANDIDATES - 1
+        first = np.argpartition(entry, k - 1, axis=1)[:, :k] if h.shape[1] > k else \
+            np.broadcast_to(arg[:, None], (len(h), k))
+        first = np.where(np.isfinite(entry[rows[:, None], first]), first, arg[:, None])
+        cand[j:j + CHUNK] = np.concatenate([arg[:, None], first], axis=1)
+    point_of = np.repeat(np.arange(len(points)), REFINE_CANDIDATES)
+    cand = cand.ravel()
+    lo = s[np.clip(cand - 2, 0, len(s) - 1)]
+    hi = s[np.clip(cand + 2, 0, len(s) - 1)]
     # the lowest disc height is usually where the rim leaves the point (a jump to inf),
     # so refine by resampling the bracket rather than by a unimodal search
     frac = np.linspace(0.0, 1.0, REFINE_POINTS)
+    pts, nrm = points[point_of], normals[point_of]
     for _ in range(REFINE_ROUNDS):
-        x = lo[:, None] + frac[None, :] * (hi - lo)[:, None]             # (k, m)
+        x = lo[:, None] + frac[None, :] * (hi - lo)[:, None]             # (k K, m)
         mx = pose_at(x.ravel()).reshape(x.shape + (4, 4))
-        h = _disc_heights(points[:, None], normals[:, None], mx[..., :3, 3], mx[..., :3, 2], radius)
+        h = _disc_heights(pts[:, None], nrm[:, None], mx[..., :3, 3], mx[..., :3, 2], radius)
         j = np.argmin(h, axis=1)
-        best = np.minimum(best, h[np.arange(len(j)), j])
+        np.minimum.at(best, point_of, h[np.arange(len(j)), j])
         step = (hi - lo) / (REFINE_POINTS - 1)
         centre = x[np.arange(len(j)), j]
         lo, hi = centre - step, centre + step
@@ -130,6 +147,9 @@ CHUNK = 256
 #: times a round).
 REFINE_POINTS = 65
 REFINE_ROUNDS = 4
+#: Brackets refined per design point: around the best sample and the lowest of the rim's
+#: arrivals.
+REFINE_CANDIDATES = 3
 
 
 def _disc_heights(points, normals, tips, axes, radius):

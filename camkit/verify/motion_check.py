@@ -262,7 +262,7 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
 
 
 def verify_polyline(verifier: Verifier, tips, axes, curve, limits: Limits,
-                    samples_per_move, fitness_samples):
+                    samples_per_move, fitness_samples, rim_grow=0.0):
     """Check a machine's poly-line path (GOTOs, tip lerp and axis slerp between them).
 
     Parameters
@@ -276,6 +276,8 @@ def verify_polyline(verifier: Verifier, tips, axes, curve, limits: Limits,
         Pose samples per GOTO interval.
     fitness_samples : int
         Fitness samples along the whole pass curve.
+    rim_grow : float
+        As :func:`verify_path`.
 
     Returns
     -------
@@ -287,11 +289,12 @@ def verify_polyline(verifier: Verifier, tips, axes, curve, limits: Limits,
         tt, aa = interpolate_tip_axis(tips[k], axes[k], tips[k + 1], axes[k + 1], si - k)
         return pose_matrices(tt, aa)
 
-    return verify_path(verifier, pose_at, tips, curve, limits, samples_per_move, fitness_samples)
+    return verify_path(verifier, pose_at, tips, curve, limits, samples_per_move, fitness_samples,
+                       rim_grow)
 
 
 def verify_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, samples_per_move,
-                fitness_samples):
+                fitness_samples, rim_grow=0.0):
     """Check a machine's path of moves between blocks, whatever it interpolates.
 
     Parameters
@@ -308,6 +311,13 @@ def verify_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, sample
         Pose samples per move.
     fitness_samples : int
         Fitness samples along the whole pass curve.
+    rim_grow : float
+        The surface error is measured with the bottom disc grown by this much (gouge,
+        collision and obstacles with the true tool): a machine path that stays within
+        ``e`` of a verified motion (every tool point within ``e`` of where the motion puts
+        it) moves the rim, where the design points of the pass curve lie (the CC points
+        are rim points), by up to ``e`` sideways, which would drop a point just off the
+        disc and measure it against a farther pose; the pass's share ``e`` is given here.
 
     Returns
     -------
@@ -324,7 +334,7 @@ def verify_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, sample
     steps = np.linalg.norm(np.diff(tips, axis=0), axis=1)
     per_move = np.maximum(1, np.ceil(steps / (FIT_SPACING * radius)).astype(int))
     dense = np.concatenate([k + np.arange(n) / n for k, n in enumerate(per_move)] + [[len(tips) - 1.0]])
-    h = sampled_deviation(pose_at, dense, radius, pts, normals)
+    h = sampled_deviation(pose_at, dense, radius + rim_grow, pts, normals)
     return MotionCheck(x, checks, w, h, np.full(len(w), np.nan), flags, limits)
 
 

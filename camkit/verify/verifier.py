@@ -196,17 +196,19 @@ class Verifier:
                                 samples_per_segment)
 
     def verify_polyline(self, tips, axes, curve: PassCurve, samples_per_move: int,
-                        fitness_samples: int, limits: Limits | None = None) -> MotionCheck:
+                        fitness_samples: int, limits: Limits | None = None,
+                        rim_grow: float = 0.0) -> MotionCheck:
         """Check a machine's GOTO path (:func:`camkit.verify.motion_check.verify_polyline`)."""
         return mc.verify_polyline(self, tips, axes, curve, limits or self.limits,
-                                  samples_per_move, fitness_samples)
+                                  samples_per_move, fitness_samples, rim_grow)
 
     def verify_path(self, pose_at, tips, curve: PassCurve, samples_per_move: int,
-                    fitness_samples: int, limits: Limits | None = None) -> MotionCheck:
+                    fitness_samples: int, limits: Limits | None = None,
+                    rim_grow: float = 0.0) -> MotionCheck:
         """Check a machine's path of moves between blocks as it interpolates them
         (:func:`camkit.verify.motion_check.verify_path`)."""
         return mc.verify_path(self, pose_at, tips, curve, limits or self.limits,
-                              samples_per_move, fitness_samples)
+                              samples_per_move, fitness_samples, rim_grow)
 
     def certify(self, motion: RationalMotion, resolution: float | None = None):
         """A guaranteed bound on the gouge and collision of ``motion`` over its whole
