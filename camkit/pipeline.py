@@ -19,7 +19,7 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +38,7 @@ from camkit.motion.linear import machine_samples
 from camkit.post.apt import write_apt
 from camkit.post.gcode import write_gcode
 from camkit.report.verify_apt import report_run
+from camkit.toolpath.cc_points import curve_length
 from camkit.toolpath.finish import (
     MAX_INITIAL_PASSES,
     blend_trimmed,
@@ -325,11 +326,12 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
 
     ``pieces``: the planned :class:`PassOutcome` s in cutting order, one for a pass
     planned whole. With ``on_infeasible: skip`` a pass blocked at some CC points (no
-    posture: another patch, a fixture, the machine's limits) is cut where it can be: each
-    run of CC points that have a posture becomes a piece of the pass (its curve's
-    ``span``), planned in turn (pieces shorter than ``MIN_PIECE_RADII`` radii are not
-    cut, ``MAX_PIECE_PLANS`` attempts at most); ``skipped`` has a record for each blocked
-    attempt (``reason``, ``across`` with its ``span``).
+    posture: another patch, a fixture, the machine's limits) is cut where it can be: the
+    parts beyond ``BLOCK_GAP_RADII`` radii either side of each blocked CC point become
+    pieces of the pass (its curve's ``span``, :func:`_pieces`), planned in turn (pieces
+    shorter than ``MIN_PIECE_RADII`` radii are not cut, ``MAX_PIECE_PLANS`` attempts at
+    most), each kept only if the tool can get in and out (:func:`_escape`); ``skipped``
+    has a record for each blocked attempt (``reason``, ``across`` with its ``span``).
     """
     op, v = ctx.config.operation, ctx.verifier
     times = {"plan": 0.0, "post": 0.0}
@@ -387,24 +389,16 @@ def _pieces(curve: PassCurve, e: InfeasibleError, radius):
     gap = BLOCK_GAP_RADII * radius / np.maximum(speed, np.finfo(float).tiny)
     starts = np.concatenate([[lo], sb + gap])
     ends = np.concatenate([sb - gap, [hi]])
-    base = curve.across or AcrossCurve.constant(curve.at, _along_domain(curve), 1)
+    base = curve.across or AcrossCurve.constant(curve.at, curve.surface_domain, 1)
     out = []
     for a, b in zip(starts, ends, strict=True):
         a, b = max(float(a), lo), min(float(b), hi)
         if b <= a:
             continue
-        ss = np.linspace(a, b, 17)
-        g = base(ss)
-        uv = np.stack([g, ss] if curve.direction == "v" else [ss, g], axis=-1)
-        pts = curve.surface.evaluate(uv[:, 0], uv[:, 1])
-        if np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)) >= MIN_PIECE_RADII * radius:
-            out.append(base.with_coefficients(base.coefficients, (a, b)))
+        piece = base.with_coefficients(base.coefficients, (a, b))
+        if curve_length(replace(curve, reverse=False, across=piece)) >= MIN_PIECE_RADII * radius:
+            out.append(piece)
     return out
-
-
-def _along_domain(curve: PassCurve):
-    (u0, u1), (v0, v1) = curve.surface.domain
-    return (v0, v1) if curve.direction == "v" else (u0, u1)
 
 
 def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutcome:

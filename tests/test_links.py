@@ -189,6 +189,8 @@ def test_a_link_across_a_rib_goes_over_it(tmp_path):
 class _Blocked:
     """A verifier stand-in under which every move cuts in by 0.2."""
 
+    obstacles = None
+
     class cutter:
         radius = R
 

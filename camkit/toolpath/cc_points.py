@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["cc_parameters", "chord_deviation"]
+__all__ = ["cc_parameters", "chord_deviation", "curve_length"]
 
 #: Smallest factor by which a parameter step whose chord deviation exceeds tau shrinks.
 MIN_SHRINK = 0.1
@@ -44,7 +44,8 @@ def chord_deviation(curve, w0, w1, samples=CHORD_SAMPLES):
     return float(np.max(np.linalg.norm(pts - (a + t[:, None] * ab), axis=1)))
 
 
-def _curve_length(curve, samples=256):
+def curve_length(curve, samples=256):
+    """Length of a pass curve over its domain (a poly-line of ``samples`` chords)."""
     w = np.linspace(*curve.domain, samples + 1)
     return float(np.sum(np.linalg.norm(np.diff(curve.points(w), axis=0), axis=1)))
 
@@ -68,7 +69,7 @@ def cc_parameters(curve, tau, max_step=None):
     """
     w_start, w_end = curve.domain
     if max_step is None:
-        max_step = _curve_length(curve) / (MIN_CC_PER_PASS - 1)
+        max_step = curve_length(curve) / (MIN_CC_PER_PASS - 1)
     ws = [w_start]
     w = w_start
     while w < w_end:

@@ -21,7 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from camkit.toolpath.frames import ACROSS_DEGREE, AcrossCurve
+from camkit.toolpath.cc_points import curve_length
+from camkit.toolpath.frames import ACROSS_DEGREE, AcrossCurve, PassCurve
 from camkit.toolpath.stepover import strip_width
 from camkit.verify.fitness import swept_deviation
 
@@ -202,7 +203,8 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results):
     def left_at(fp, ws_):
         """Material left (lowest over the passes) at strip coordinates: the fraction
         ``fp`` across and the running surface parameter ``ws_``; with the derivatives."""
-        pp = fixed_parameter(pa, ws_) + fp * (fixed_parameter(pb, ws_) - fixed_parameter(pa, ws_))
+        p0 = fixed_parameter(pa, ws_)
+        pp = p0 + fp * (fixed_parameter(pb, ws_) - p0)
         uu, vv = (pp, ws_) if direction == "v" else (ws_, pp)
         dd = surface.derivatives(uu, vv, order=1)
         nn = side * np.cross(dd.su, dd.sv)
@@ -277,8 +279,8 @@ def next_scallop_curve(surface, direction, region, scallop, radius, side, prev, 
     ``dp = width / |S_p x T|``. The step is fitted by least squares as a cubic B-spline
     on ``ACROSS_SPANS`` spans, its control steps kept at least ``MIN_STEP_FRACTION`` of
     the smallest ``dp`` (the passes never cross), and scaled down wherever it overshoots
-    ``dp``; the curve's control values are
-    clipped to the region (a B-spline lies within its control values' range).
+    ``dp``; the curve's control values are clipped to the region (a B-spline lies within
+    its control values' range).
 
     Parameters
     ----------
@@ -359,13 +361,10 @@ def trimmed(curve, across_range, along_range, radius, surface, direction):
     if not inside[i0:i1 + 1].all() or (i0 == 0 and i1 == len(s) - 1):
         return curve.with_coefficients(curve.coefficients)
     span = (float(s[max(i0 - 1, 0)]), float(s[min(i1 + 1, len(s) - 1)]))
-    g = curve(np.linspace(*span, 33))
-    ss = np.linspace(*span, 33)
-    uv = np.stack([g, ss] if direction == "v" else [ss, g], axis=-1)
-    pts = surface.evaluate(uv[:, 0], uv[:, 1])
-    if np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)) < 2.0 * radius:
+    piece = curve.with_coefficients(curve.coefficients, span)
+    if curve_length(PassCurve(surface, direction, 0.0, 1.0, across=piece)) < 2.0 * radius:
         return None
-    return curve.with_coefficients(curve.coefficients, span)
+    return piece
 
 
 def blend_curves(a, b, f):

@@ -144,11 +144,17 @@ class PassCurve:
         return f"{self.direction}{'~' if curved else '='}{self.at:g}{piece}"
 
     @property
-    def domain(self) -> tuple[float, float]:
-        if self.across is not None and self.across.span is not None:
-            return self.across.span
+    def surface_domain(self) -> tuple[float, float]:
+        """The surface's whole domain along the pass."""
         (u0, u1), (v0, v1) = self.surface.domain
         return (v0, v1) if self.direction == "v" else (u0, u1)
+
+    @property
+    def domain(self) -> tuple[float, float]:
+        """The running range cut: the ``span`` of a piece, else :attr:`surface_domain`."""
+        if self.across is not None and self.across.span is not None:
+            return self.across.span
+        return self.surface_domain
 
     def surface_parameter(self, w):
         """The surface parameter along the pass of running parameters ``w (...)``."""

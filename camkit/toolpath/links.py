@@ -209,8 +209,8 @@ def _safe_height(verifiers, clearance, radius):
     """The ``safe`` plane: ``clearance + r`` above the part and every obstacle (a fixture,
     the part's other patches)."""
     tops = [float(v.surface.control_points[..., 2].max()) for v in verifiers]
-    obstacles = [getattr(v, "obstacles", None) for v in verifiers]
-    tops += [float(o.vertices[:, 2].max()) for o in obstacles if o is not None and len(o.vertices)]
+    tops += [float(v.obstacles.vertices[:, 2].max()) for v in verifiers
+             if v.obstacles is not None and len(v.obstacles.vertices)]
     return max(tops, default=0.0) + clearance + radius
 
 
@@ -241,7 +241,7 @@ def escape(pass_, verifier, clearance: float, limits, reach: float) -> str | Non
             if depth > limits.gouge:
                 what = f"cuts in by {depth:.4g}"
                 if np.isinf(depth):
-                    obs = getattr(verifier, "obstacles", None)
+                    obs = verifier.obstacles
                     near = f" ({obs.name_at(t + at * (top - t))})" if obs is not None else ""
                     what = f"touches an obstacle{near}"
                 return f"the move from its {name} up to the safe plane {what}"
