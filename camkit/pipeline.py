@@ -28,16 +28,11 @@ from camkit import __version__
 from camkit.cutter import FlatEndCutter, Holder
 from camkit.errors import DegenerateError, InfeasibleError, InputError
 from camkit.geometry.surface import Surface
-from camkit.io.atomic import atomic_output_dir
-from camkit.io.motion_file import CutterLocation, PassRecord, write_motion
 from camkit.io.pipeline_config import PipelineConfig, load_pipeline, pipeline_from_dict
 from camkit.io.surface_file import load_model, load_surface
 from camkit.machine.post import check_rapids, machine_summary, program_passes
 from camkit.machine.program import MODELS, MachinePass, machine_pass
 from camkit.motion.linear import machine_samples
-from camkit.post.apt import write_apt
-from camkit.post.gcode import write_gcode
-from camkit.report.verify_apt import report_run
 from camkit.toolpath.cc_points import curve_length
 from camkit.toolpath.finish import (
     MAX_INITIAL_PASSES,
@@ -908,6 +903,12 @@ def write_outputs(config, outcomes, summary, out_dir, extra=None, program=(), ro
     ``extra(tmp_dir)``, if given, writes more files (the report) into the same temporary
     directory, so that they are published with the rest or not at all.
     """
+    # the writers (and the report's simulation) only where outputs are written
+    from camkit.io.atomic import atomic_output_dir
+    from camkit.io.motion_file import CutterLocation, PassRecord, write_motion
+    from camkit.post.apt import write_apt
+    from camkit.post.gcode import write_gcode
+
     records = []
     for o in outcomes:
         r, c = o.result, o.result.cls
@@ -969,6 +970,8 @@ def run(pipeline, out_dir=None, progress=False, write=True, executor=None):
         report = None
         if config.output.report:
             def report(tmp):
+                from camkit.report.verify_apt import report_run
+
                 _say(progress, "simulating material removal and writing the report")
                 report_run(result, out_dir=tmp, progress=progress)
 

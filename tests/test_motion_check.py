@@ -61,6 +61,27 @@ def test_polyline_and_motion_agree_on_a_straight_path(verifier):
     assert poly.ok and exact.ok
 
 
+def test_the_between_samples_stage_reuses_the_samples_and_finds_the_same(verifier):
+    """The samples-only check, passed on as ``known``, gives the full check's figures; a
+    motion whose samples fail is not looked at between them (no FCL flags)."""
+    from camkit.verify.motion_check import sample_parameters
+
+    motion, curve, w = straight_motion(verifier, -0.0012)
+    band = verifier.for_pass(curve)
+    x = sample_parameters(motion.knots, 8)
+    x0, first, flags0 = band.check_poses(motion.matrices, x, between=False)
+    x1, full, flags1 = band.check_poses(motion.matrices, x)
+    x2, reused, flags2 = band.check_poses(motion.matrices, x, known=first)
+    np.testing.assert_array_equal(x0, x)
+    assert flags0 == 0 and flags1 == flags2 > 0  # below the gouge mesh: FCL flags
+    np.testing.assert_array_equal(x1, x2)
+    for f in ("gouge", "collision", "obstacle"):
+        np.testing.assert_array_equal(getattr(full, f), getattr(reused, f))
+    failing = band.verify_motion(motion, curve, w, 8)
+    assert not failing.ok and failing.hull_flags == 0
+    np.testing.assert_array_equal(failing.x, x)
+
+
 def test_limits_override_and_refinement_bookkeeping(verifier):
     motion, curve, w = straight_motion(verifier, -0.0005)
     strict = Limits(deviation=0.01, gouge=0.0001)

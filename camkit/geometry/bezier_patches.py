@@ -47,7 +47,10 @@ class BezierPatches:
 def _extract(knots, coef, degree):
     """Bezier pieces along axis 0 of ``coef``: ``(spans, degree + 1, ...)`` and the spans'
     parameter ranges ``(spans, 2)``."""
-    from scipy.interpolate import BSpline
+    knots = np.asarray(knots, float)
+    if len(knots) == 2 * (degree + 1):  # one span: the net is already its Bezier net
+        return np.asarray(coef, float)[None], np.array([[knots[degree], knots[degree + 1]]])
+    from scipy.interpolate import BSpline  # costly (about 0.25 s): only where knots go in
 
     spline = BSpline(np.asarray(knots, float), np.asarray(coef, float), degree, extrapolate=False)
     breaks = np.unique(knots[degree:len(knots) - degree])

@@ -77,7 +77,8 @@ class MotionCheck:
     fit_x : (k,) ndarray
         Path parameter at which the cutter leaves that material.
     hull_flags : int
-        Swept segments FCL flagged (before the exact checks decided).
+        Swept segments FCL flagged (before the exact checks decided); 0 for a motion whose
+        samples failed (:func:`verify_motion` does not look between them then).
     limits : Limits
     """
 
@@ -129,7 +130,8 @@ class MotionCheck:
         return int(np.count_nonzero(self.checks.collision > self.limits.gouge))
 
 
-def check_poses(verifier: Verifier, pose_at, x, limits: Limits, prove_clear: bool = False):
+def check_poses(verifier: Verifier, pose_at, x, limits: Limits, prove_clear: bool = False,
+                between: bool = True, known: PoseChecks | None = None):
     """Gouge and collision of the poses ``pose_at(x)``, refined where FCL flags.
 
     Parameters
@@ -145,6 +147,15 @@ def check_poses(verifier: Verifier, pose_at, x, limits: Limits, prove_clear: boo
         First prove poses clear of the part by FCL (:meth:`Verifier.clear_of_part`) and
         measure exactly only the others: for moves away from the surface (links), where
         most poses are clear and their exact check is the costly part.
+    between : bool
+        Also check between the samples (FCL's swept segments, refined where they are
+        flagged). ``False``: the samples only, the side measured where FCL finds the shank
+        (a cylinder at the pose) touching the clearance mesh; ``hull_flags`` is 0.
+    known : PoseChecks, optional
+        The samples-only checks (``between=False``) of the same ``x``, reused: of the
+        samples only those whose side the swept test adds are measured again (the shank
+        at a pose lies in the hulls of both its segments, so the swept side mask holds
+        the samples-only one).
 
     Returns
     -------
@@ -167,12 +178,6 @@ def check_poses(verifier: Verifier, pose_at, x, limits: Limits, prove_clear: boo
              else np.zeros(len(ma), bool))
         return s, g, f
 
-    shank, bottom, fix = swept(mats[:-1], mats[1:])
-    hull_flags = int(np.count_nonzero(shank | bottom | fix))
-    side = np.zeros(len(x), bool)
-    side[:-1] |= shank
-    side[1:] |= shank
-
     def exact(m, side_mask):
         if not prove_clear:
             out = checker.check(m, side_mask=side_mask)
@@ -185,7 +190,21 @@ def check_poses(verifier: Verifier, pose_at, x, limits: Limits, prove_clear: boo
             out = out.with_obstacle(obstacles.depth(m, cutter, grow)[0])
         return out
 
-    res = exact(mats, side)
+    def pose_side():
+        return scene.shank_hits(mats, cutter.radius, z0, cutter.length, cutter.holder)
+
+    if not between:
+        return x, exact(mats, pose_side()), 0
+    shank, bottom, fix = swept(mats[:-1], mats[1:])
+    hull_flags = int(np.count_nonzero(shank | bottom | fix))
+    side = np.zeros(len(x), bool)
+    side[:-1] |= shank
+    side[1:] |= shank
+    if known is None:
+        res = exact(mats, side)
+    else:
+        more = np.flatnonzero(side & ~pose_side())
+        res = known if more.size == 0 else known.put(more, exact(mats[more], side[more]))
     xs, parts = [x], [res]
     fail = _pose_fails(res, limits)
     flagged = np.flatnonzero((shank | bottom | fix) & ~fail[:-1] & ~fail[1:])
@@ -207,10 +226,13 @@ def check_poses(verifier: Verifier, pose_at, x, limits: Limits, prove_clear: boo
             nxt.append((a[keep], b[keep], s[keep], f[keep]))
         lo, hi, sh, fx = (np.concatenate(parts_) for parts_ in zip(*nxt, strict=True))
     if lo.size:  # FCL still flags: the scene's surface points decide (rib, bulge)
-        for xk, shk in ((lo, sh), (0.5 * (lo + hi), sh), (hi, sh)):
-            xs.append(xk)
-            parts.append(PoseChecks(*scene.intrusion(pose_at(xk), cutter.radius, cutter.length, shk,
-                                                      cutter.holder)))
+        # at both ends and the middle of each interval; neighbouring intervals share an end
+        xk, inverse = np.unique(np.concatenate([lo, 0.5 * (lo + hi), hi]), return_inverse=True)
+        shk = np.zeros(len(xk), bool)
+        np.logical_or.at(shk, inverse, np.tile(sh, 3))
+        xs.append(xk)
+        parts.append(PoseChecks(*scene.intrusion(pose_at(xk), cutter.radius, cutter.length, shk,
+                                                  cutter.holder)))
         if fx.any():  # an obstacle still flagged between clear samples counts as touched
             d, _ = obstacles.swept_depth(pose_at(lo[fx]), pose_at(hi[fx]), cutter, grow)
             xs.append(0.5 * (lo[fx] + hi[fx]))
@@ -237,6 +259,12 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
                   samples_per_segment):
     """Check a rational motion of one pass along its whole length.
 
+    In two stages: the pose samples and the fitness first; only a motion that passes
+    them is checked between the samples (FCL's swept segments, refined), its sample
+    checks reused. A failing check thus lists what the first stage found (``hull_flags``
+    0): the planner mends that first, and the between-samples stage runs on every motion
+    it accepts.
+
     Parameters
     ----------
     verifier : Verifier
@@ -253,11 +281,15 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
     -------
     MotionCheck
     """
-    x, checks, flags = check_poses(verifier, motion.matrices,
-                                   sample_parameters(motion.knots, samples_per_segment), limits)
+    x = sample_parameters(motion.knots, samples_per_segment)
+    _, at_samples, _ = check_poses(verifier, motion.matrices, x, limits, between=False)
     w = sample_parameters(w_knots, samples_per_segment)
     pts, _, _, normals = curve.derivatives(w, order=1)
     h, fx = swept_deviation(motion, verifier.cutter.radius, pts, normals, np.interp(w, w_knots, motion.knots))
+    check = MotionCheck(x, at_samples, w, h, fx, 0, limits)
+    if not check.ok:  # the planner adds CLs for these first; between samples once they pass
+        return check
+    x, checks, flags = check_poses(verifier, motion.matrices, x, limits, known=at_samples)
     return MotionCheck(x, checks, w, h, fx, flags, limits)
 
 

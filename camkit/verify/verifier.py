@@ -162,11 +162,13 @@ class Verifier:
         res = self.check_matrices(dqm.dq_to_matrix(poses))
         return poses, res.gouge, np.where(res.obstacle > 0.0, np.inf, res.collision)
 
-    def check_poses(self, pose_at, x, limits: Limits | None = None, prove_clear: bool = False):
+    def check_poses(self, pose_at, x, limits: Limits | None = None, prove_clear: bool = False,
+                    between: bool = True, known: PoseChecks | None = None):
         """Gouge and collision along a path, refined where FCL flags
         (:func:`camkit.verify.motion_check.check_poses`); ``limits`` default: the
-        verifier's; ``prove_clear`` for moves away from the surface."""
-        return mc.check_poses(self, pose_at, x, limits or self.limits, prove_clear)
+        verifier's; ``prove_clear`` for moves away from the surface; ``between=False`` for
+        the samples only, whose checks ``known`` passes on to the full check."""
+        return mc.check_poses(self, pose_at, x, limits or self.limits, prove_clear, between, known)
 
     def move_intrusion(self, pose_at, s, tips, reach: float, limits: Limits | None = None):
         """How deep a non-cutting move (approach, retract, rapid) puts the cutter into the
