@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from camkit.motion.bezier import bernstein_derivative
+from camkit.motion.bezier import bernstein, bernstein_derivative
 from camkit.motion.rational_motion import RationalMotion
 
 __all__ = ["SweptCircle", "HALVES"]
@@ -97,13 +97,19 @@ class SweptCircle:
         s = np.asarray(s, dtype=float)
         t = np.asarray(t, dtype=float)
         seg, s, t = np.broadcast_arrays(seg, s, t)
-        n = self._homogeneous(seg, s, t)
+        m = self.net.shape[2] - 1
+        net = self.net[seg]                                            # (..., 3, 2n+1, 4)
+        # the t contraction first (of the basis and, for derivatives, its derivative)
+        along = np.einsum("...k,...lkc->...lc", bernstein(m, t), net)   # (..., 3, 4)
+        bs = bernstein(2, s)
+        n = np.einsum("...l,...lc->...c", bs, along)
         w = n[..., 3:]
         x = n[..., :3] / w
         if not derivatives:
             return x
-        ns = self._homogeneous(seg, s, t, ds=1)
-        nt = self._homogeneous(seg, s, t, dt=1)
+        ns = np.einsum("...l,...lc->...c", bernstein_derivative(2, s, 1), along)
+        nt = np.einsum("...l,...lc->...c", bs,
+                       np.einsum("...k,...lkc->...lc", bernstein_derivative(m, t, 1), net))
         xs = (ns[..., :3] - ns[..., 3:] * x) / w
         xt = (nt[..., :3] - nt[..., 3:] * x) / w
         return x, xs, xt

@@ -24,6 +24,10 @@ __all__ = ["swept_deviation", "sampled_deviation", "NEWTON_ITERATIONS"]
 
 #: Newton iterations of the swept-surface intersection (quadratic convergence).
 NEWTON_ITERATIONS = 12
+#: A point's Newton iteration stops on a step below this (relative to the circle
+#: parameter's range 1, the motion's domain and ``max(1, radius)``): the next would move it
+#: by the square of that.
+STEP_TOL = 1e-12
 #: Residual (model units) under which the intersection counts as converged.
 RESIDUAL_TOL = 1e-9
 
@@ -55,18 +59,25 @@ def swept_deviation(motion, radius, points, normals, x_seed):
     tip, _ = motion.tip_axis(x)
     h = np.sum((tip - p) * n, axis=1)
     lo, hi = motion.domain
+    # a point whose step is below STEP_TOL (of s, of the domain, of the radius) stops
+    scale = np.array([1.0, hi - lo, max(1.0, radius)]) * STEP_TOL
+    act = np.arange(len(p))
     for _ in range(NEWTON_ITERATIONS):
-        seg, t = motion.locate(x)
+        if act.size == 0:
+            break
+        seg, t = motion.locate(x[act])
         dx = np.diff(motion.knots)[seg]
-        pt, ps, pt_t = sw.evaluate(seg, s, t, derivatives=True)
-        f = pt - p - h[:, None] * n
-        jac = np.stack([ps, pt_t / dx[:, None], -n], axis=2)        # (k, 3, 3)
+        pt, ps, pt_t = sw.evaluate(seg, s[act], t, derivatives=True)
+        na = n[act]
+        f = pt - p[act] - h[act, None] * na
+        jac = np.stack([ps, pt_t / dx[:, None], -na], axis=2)       # (k, 3, 3)
         ok = np.abs(np.linalg.det(jac)) > 1e-300
         step = np.zeros_like(f)
         step[ok] = np.linalg.solve(jac[ok], f[ok][..., None])[..., 0]
-        s = s - step[:, 0]
-        x = np.clip(x - step[:, 1], lo, hi)
-        h = h - step[:, 2]
+        s[act] -= step[:, 0]
+        x[act] = np.clip(x[act] - step[:, 1], lo, hi)
+        h[act] -= step[:, 2]
+        act = act[np.any(np.abs(step) > scale, axis=1)]
     seg, t = motion.locate(x)
     res = np.linalg.norm(sw.evaluate(seg, s, t) - p - h[:, None] * n, axis=1)
     return np.where(res < RESIDUAL_TOL * max(1.0, radius), h, np.nan), x
