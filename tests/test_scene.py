@@ -12,11 +12,14 @@ import camkit.verify.scene as scene_module
 from camkit.motion.linear import pose_matrices
 from camkit.verify.distance import SurfaceDistance
 from camkit.verify.scene import (
+    BACK_PIECES,
     BOTTOM_PIECES,
     BOTTOM_POLYGON_SIDES,
     FCL_BRUTE_FORCE_VERTICES,
+    FRONT_PIECES,
     HULL_CIRCLE_POINTS,
     CollisionScene,
+    _back_group,
     _bottom_pieces,
     _bvh,
     _circle,
@@ -130,6 +133,28 @@ def test_bottom_pieces_cover_the_disc_inside_the_16_gon():
     coarse = ConvexHull(_circle(r, 0.0)[:, :2]).equations
     assert np.all(pieces[..., :2].reshape(-1, 2) @ coarse[:, :2].T + coarse[:, 2] <= 1e-12)
     assert np.linalg.norm(pieces[:, 1:, :2], axis=2).max() <= r / np.cos(np.pi / BOTTOM_POLYGON_SIDES) + 1e-15
+
+
+def test_the_back_group_holds_the_back_pieces_and_changes_no_flag():
+    """Front and back pieces are all the pieces; every vertex of a back piece lies in the
+    group's hull (so the group at two poses holds each piece's hull); and on random
+    segments of the paper surface the staged test flags exactly where some piece's hull
+    at the two poses meets the gouge mesh."""
+    r = R_CUT
+    assert sorted(FRONT_PIECES + BACK_PIECES) == list(range(BOTTOM_PIECES))
+    eq = ConvexHull(_back_group(r)[:, :2]).equations
+    back = _bottom_pieces(r)[list(BACK_PIECES)][..., :2].reshape(-1, 2)
+    assert np.all(back @ eq[:, :2].T + eq[:, 2] <= 1e-12)
+    s, side, limit, _, _ = CASES["paper surface"]()
+    scene = CollisionScene.build(s, side, limit, r)
+    a, b = _random_segments(s, side, limit, np.random.default_rng(5), 80)
+    band = scene.near(np.concatenate([a[:, :3, 3], b[:, :3, 3]]), 2 * r)
+    pieces, target = _bottom_pieces(r), band._gouge_bvh()
+    wa, wb = band._world(a, pieces), band._world(b, pieces)
+    every = np.array([any(band._hull_hits(np.concatenate([wa[i, j], wb[i, j]]), target)
+                          for j in range(BOTTOM_PIECES)) for i in range(len(a))])
+    np.testing.assert_array_equal(band.swept_bottom_gouges(a, b, r), every)
+    assert 0 < every.sum() < len(a)
 
 
 # ---------------------------------------------------------------- the dense independent check

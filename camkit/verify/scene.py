@@ -146,6 +146,36 @@ def _piece_order(n):
     return np.concatenate([[0], np.where(k % 2 == 1, (k + 1) // 2, n - k // 2)])
 
 
+#: The pieces tested one by one first (the CC point's and its neighbours); the others
+#: (the back of the disc, which a lead lifts off the surface) are tested together first.
+FRONT_PIECES = (0, 1, BOTTOM_PIECES - 1)
+BACK_PIECES = tuple(j for j in _piece_order(BOTTOM_PIECES) if j not in FRONT_PIECES)
+
+
+def _back_group(radius):
+    """A convex polygon holding the back pieces (``BACK_PIECES``): ``(m, 3)``.
+
+    Those pieces fill the finer polygon between the rays at angles ``a0 < a1`` through
+    their outermost vertices; the finer polygon lies inside the circumscribed
+    ``HULL_CIRCLE_POINTS``-gon, so the pieces lie in the part of the 16-gon between the
+    rays, which is the hull of the centre, the rays' points on the 16-gon and its vertices
+    between them: this polygon.
+    """
+    pieces = _bottom_pieces(radius)
+    ang = np.mod(np.arctan2(pieces[..., 1], pieces[..., 0]), 2 * np.pi)[:, 1:]
+    a0, a1 = ang[min(BACK_PIECES)].min(), ang[max(BACK_PIECES)].max()  # pieces 2 .. n - 2
+    step = 2 * np.pi / HULL_CIRCLE_POINTS
+    th = (np.arange(HULL_CIRCLE_POINTS) + 0.5) * step            # the 16-gon's vertices
+    rays = np.array([a0, a1])
+    tangent = np.round(rays / step) * step                       # the edges the rays cross
+    ends = radius / np.cos(rays - tangent)
+    ends = np.stack([ends * np.cos(rays), ends * np.sin(rays), np.zeros(2)], axis=1)
+    return np.concatenate([np.zeros((1, 3)), ends, _circle(radius, 0.0)[(th > a0) & (th < a1)]])
+
+
+assert 2 * len(_back_group(1.0)) <= FCL_BRUTE_FORCE_VERTICES
+
+
 #: Chordal error of the fine (gouge) tessellation, as a fraction of the gouge limit.
 GOUGE_MESH_FRACTION = 0.5
 #: Chordal error of the coarse (clearance) tessellation, as a fraction of the cutter
@@ -378,11 +408,14 @@ class CollisionScene:
         ``0.020 r sin(lead)`` below the disc's lowest point where a corner faces down,
         against ``3.9e-4 r`` out for the 112-gon.
 
-        Cost: the 16-gon hull is tested first, and the pieces (up to ``BOTTOM_PIECES``
-        queries, the one around the CC point first) only where it hits. That changes no
-        answer: the fine polygon refines the coarse one (``BOTTOM_POLYGON_SIDES`` is a
-        multiple of ``HULL_CIRCLE_POINTS``, same phase), so it lies inside it and every
-        ``H_j`` lies inside the 16-gon's hull. The gouge BVH is built here on first use.
+        Cost: the 16-gon hull is tested first, and the pieces only where it hits: the
+        front ones (``FRONT_PIECES``, the CC point's first) one by one, then the hull of
+        a polygon holding the back ones (:func:`_back_group`) at both poses, and the back
+        pieces one by one only where that hits. Neither stage changes an answer: the fine
+        polygon refines the coarse one (``BOTTOM_POLYGON_SIDES`` is a multiple of
+        ``HULL_CIRCLE_POINTS``, same phase), so it lies inside it and every ``H_j`` lies
+        inside the 16-gon's hull; a back piece lies in the group's polygon, so its
+        ``H_j`` in the group's hull. The gouge BVH is built here on first use.
         """
         n = len(start)
         if not self.has_gouge_mesh or n == 0:
@@ -393,12 +426,18 @@ class CollisionScene:
         todo = np.flatnonzero(coarse)
         if todo.size == 0:
             return coarse
-        pieces = _bottom_pieces(radius)[_piece_order(BOTTOM_PIECES)]
+        pieces = _bottom_pieces(radius)
         a, b = self._world(start[todo], pieces), self._world(end[todo], pieces)
+        ga, gb = self._world(start[todo], _back_group(radius)), self._world(end[todo], _back_group(radius))
+
+        def hits(i, j):
+            return self._hull_hits(np.concatenate([a[i, j], b[i, j]]), target)
+
         out = np.zeros(n, dtype=bool)
         for i, k in enumerate(todo):
-            out[k] = any(self._hull_hits(np.concatenate([a[i, j], b[i, j]]), target)
-                         for j in range(BOTTOM_PIECES))
+            out[k] = (any(hits(i, j) for j in FRONT_PIECES)
+                      or (self._hull_hits(np.concatenate([ga[i], gb[i]]), target)
+                          and any(hits(i, j) for j in BACK_PIECES)))
         return out
 
     def swept_shank_hits(self, start, end, radius, z_min, length, holder=None):
