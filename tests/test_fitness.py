@@ -34,7 +34,7 @@ def test_exact_and_sampled_routes_agree_on_the_paper_surface():
     pts, _, _, n = curve.derivatives(wf, order=1)
     h, _ = swept_deviation(m, 0.3, pts, n, np.interp(wf, w, m.knots))
     x = np.linspace(*m.domain, 3001)
-    hs = sampled_deviation(m.matrices, x, 0.3, pts, n)
+    hs = sampled_deviation(m.tip_axis, x, 0.3, pts, n)
     ok = np.isfinite(h)
     assert ok.mean() > 0.9
     np.testing.assert_allclose(h[ok], hs[ok], atol=1e-7)

@@ -83,11 +83,11 @@ def swept_deviation(motion, radius, points, normals, x_seed):
     return np.where(res < RESIDUAL_TOL * max(1.0, radius), h, np.nan), x
 
 
-def sampled_deviation(pose_at, s, radius, points, normals):
+def sampled_deviation(tip_axis_at, s, radius, points, normals):
     """Material left at design points by a path given only as poses (a poly-line).
 
     The normal line ``c + h n`` of each design point is intersected with the bottom disc
-    of the pose ``pose_at(s_k)`` at every sample (plane ``(X - tip) . axis = 0`` within
+    of the pose at every sample ``s_k`` (plane ``(X - tip) . axis = 0`` within
     ``radius`` of the tip); around the best sample, and around the lowest samples where
     the rim arrives over the point (``REFINE_CANDIDATES`` brackets in all), the bracket
     is resampled and narrowed ``REFINE_ROUNDS`` times, since between samples the tilted
@@ -96,8 +96,9 @@ def sampled_deviation(pose_at, s, radius, points, normals):
 
     Parameters
     ----------
-    pose_at : callable
-        ``(k,) -> (k, 4, 4)`` cutter-to-workpiece matrices at path parameters.
+    tip_axis_at : callable
+        ``(k,) -> ((k, 3), (k, 3))``: tips and unit axes at path parameters (the disc
+        needs no more of the pose).
     s : (m,) ndarray
         Increasing sample parameters.
     radius : float
@@ -109,8 +110,7 @@ def sampled_deviation(pose_at, s, radius, points, normals):
         ``inf`` where no pose's disc is above the point.
     """
     s = np.asarray(s, dtype=float)
-    m = pose_at(s)
-    tips, axes = m[:, :3, 3], m[:, :3, 2]
+    tips, axes = tip_axis_at(s)
     best = np.full(len(points), np.inf)
     cand = np.zeros((len(points), REFINE_CANDIDATES), dtype=int)
     for j in range(0, len(points), CHUNK):  # chunks keep the (chunk, m) temporaries small
@@ -140,8 +140,9 @@ def sampled_deviation(pose_at, s, radius, points, normals):
     pts, nrm = points[point_of], normals[point_of]
     for _ in range(REFINE_ROUNDS):
         x = lo[:, None] + frac[None, :] * (hi - lo)[:, None]             # (k K, m)
-        mx = pose_at(x.ravel()).reshape(x.shape + (4, 4))
-        h = _disc_heights(pts[:, None], nrm[:, None], mx[..., :3, 3], mx[..., :3, 2], radius)
+        tx, ax = tip_axis_at(x.ravel())
+        h = _disc_heights(pts[:, None], nrm[:, None], tx.reshape(x.shape + (3,)),
+                          ax.reshape(x.shape + (3,)), radius)
         j = np.argmin(h, axis=1)
         np.minimum.at(best, point_of, h[np.arange(len(j)), j])
         step = (hi - lo) / (REFINE_POINTS - 1)

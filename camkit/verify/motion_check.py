@@ -316,17 +316,16 @@ def verify_polyline(verifier: Verifier, tips, axes, curve, limits: Limits,
     MotionCheck
         ``x`` is the poly-line parameter (GOTO index plus fraction).
     """
-    def pose_at(si):
+    def tip_axis_at(si):
         k = np.clip(np.floor(si).astype(int), 0, len(tips) - 2)
-        tt, aa = interpolate_tip_axis(tips[k], axes[k], tips[k + 1], axes[k + 1], si - k)
-        return pose_matrices(tt, aa)
+        return interpolate_tip_axis(tips[k], axes[k], tips[k + 1], axes[k + 1], si - k)
 
-    return verify_path(verifier, pose_at, tips, curve, limits, samples_per_move, fitness_samples,
-                       rim_grow)
+    return verify_path(verifier, lambda si: pose_matrices(*tip_axis_at(si)), tips, curve, limits,
+                       samples_per_move, fitness_samples, rim_grow, tip_axis_at)
 
 
 def verify_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, samples_per_move,
-                fitness_samples, rim_grow=0.0):
+                fitness_samples, rim_grow=0.0, tip_axis_at=None):
     """Check a machine's path of moves between blocks, whatever it interpolates.
 
     Parameters
@@ -350,6 +349,9 @@ def verify_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, sample
         it) moves the rim, where the design points of the pass curve lie (the CC points
         are rim points), by up to ``e`` sideways, which would drop a point just off the
         disc and measure it against a farther pose; the pass's share ``e`` is given here.
+    tip_axis_at : callable, optional
+        ``(k,) -> ((k, 3), (k, 3))``: the tips and unit axes of ``pose_at`` (all the
+        fitness needs, cheaper than whole matrices); default: read from ``pose_at``.
 
     Returns
     -------
@@ -366,7 +368,11 @@ def verify_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, sample
     steps = np.linalg.norm(np.diff(tips, axis=0), axis=1)
     per_move = np.maximum(1, np.ceil(steps / (FIT_SPACING * radius)).astype(int))
     dense = np.concatenate([k + np.arange(n) / n for k, n in enumerate(per_move)] + [[len(tips) - 1.0]])
-    h = sampled_deviation(pose_at, dense, radius + rim_grow, pts, normals)
+    if tip_axis_at is None:
+        def tip_axis_at(si):
+            m = pose_at(si)
+            return m[..., :3, 3], m[..., :3, 2]
+    h = sampled_deviation(tip_axis_at, dense, radius + rim_grow, pts, normals)
     return MotionCheck(x, checks, w, h, np.full(len(w), np.nan), flags, limits)
 
 
@@ -402,7 +408,7 @@ def confirm(verifier: Verifier, motion, curve, check: MotionCheck, x) -> MotionC
     order = np.argsort(allx, kind="stable")
     merged = PoseChecks.concatenate([check.checks, c2]).take(order)
     pts, _, _, normals = curve.derivatives(check.fit_w, order=1)
-    face = sampled_deviation(motion.matrices, x, verifier.cutter.radius, pts, normals)
+    face = sampled_deviation(motion.tip_axis, x, verifier.cutter.radius, pts, normals)
     fit_h = np.where(np.isfinite(face) & ~(check.fit_h <= face), face, check.fit_h)
     return MotionCheck(allx[order], merged, check.fit_w, fit_h, check.fit_x,
                        check.hull_flags + flags, check.limits)
