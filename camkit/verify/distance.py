@@ -21,6 +21,9 @@ __all__ = ["SurfaceDistance", "SEED_GRID"]
 
 #: Samples per direction of the seed grid of the projections (cKDTree over them).
 SEED_GRID = 96
+#: The tangent-plane step of a seed is left out where ``det(J^T J)`` is below this
+#: fraction of ``|Su|^2 |Sv|^2`` (nearly parallel partials: the step would be wild).
+SEED_STEP_CONDITION = 1e-6
 #: A foot point counts as beyond the edge when the offset's tangential part exceeds
 #: this fraction of its length (it is not along the normal).
 EDGE_TANGENTIAL_FRACTION = 1e-3
@@ -34,6 +37,22 @@ EDGE_SAMPLES = 2000
 #: in that error: on the paper example's 221k cutter points the distances agree with
 #: those of the default 1e-12 to 3e-15, with 22 % fewer surface evaluations.
 DISTANCE_CONVERGED_STEP = 1e-7
+
+
+def _tangent_steps(su, sv):
+    """Gauss-Newton step matrices ``(J^T J)^-1 J^T`` of ``J = [Su Sv]``: ``(n, 2, 3)``.
+
+    ``uv + M (p - S(uv))`` is the parameter of the foot of ``p`` on the tangent plane at
+    ``uv``. Where ``J^T J`` is singular (a pole, ``Su`` or ``Sv`` zero) the step is 0.
+    """
+    a, b, c = np.sum(su * su, 1), np.sum(su * sv, 1), np.sum(sv * sv, 1)
+    det = a * c - b * b
+    ok = det > SEED_STEP_CONDITION * np.maximum(a * c, np.finfo(float).tiny)
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    # (J^T J)^-1 = [[c, -b], [-b, a]] / det
+    row_u = (c[:, None] * su - b[:, None] * sv) * inv[:, None]
+    row_v = (a[:, None] * sv - b[:, None] * su) * inv[:, None]
+    return np.stack([row_u, row_v], axis=1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,16 +70,22 @@ class SurfaceDistance:
     side: float
     _tree: cKDTree = field(init=False, repr=False)
     _seed_uv: np.ndarray = field(init=False, repr=False)
+    _seed_points: np.ndarray = field(init=False, repr=False)
+    _seed_step: np.ndarray = field(init=False, repr=False)
     boundary: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
         (u0, u1), (v0, v1) = self.surface.domain
         su = np.linspace(u0, u1, SEED_GRID)
         sv = np.linspace(v0, v1, SEED_GRID)
-        pts = self.surface.evaluate_grid(su, sv, order=0).point.reshape(-1, 3)
+        grid = self.surface.evaluate_grid(su, sv, order=1)
+        pts = grid.point.reshape(-1, 3)
         uu, vv = np.meshgrid(su, sv, indexing="ij")
         object.__setattr__(self, "_tree", point_tree(pts))
         object.__setattr__(self, "_seed_uv", np.stack([uu.ravel(), vv.ravel()], axis=1))
+        object.__setattr__(self, "_seed_points", pts)
+        object.__setattr__(self, "_seed_step", _tangent_steps(grid.su.reshape(-1, 3),
+                                                              grid.sv.reshape(-1, 3)))
         t = np.linspace(0.0, 1.0, EDGE_SAMPLES)
         eu, ev = u0 + t * (u1 - u0), v0 + t * (v1 - v0)
         uv = np.concatenate([np.stack([eu, np.full_like(t, v0)], 1), np.stack([eu, np.full_like(t, v1)], 1),
@@ -88,7 +113,9 @@ class SurfaceDistance:
         p = np.asarray(points, dtype=float).reshape(-1, 3)
         if uv_seed is None:
             _, k = self._tree.query(p)  # one thread: an interrupt must not leave scipy worker threads running
-            uv_seed = self._seed_uv[k]
+            # the grid node's tangent plane moves the seed to within O(spacing^2) of the foot
+            uv_seed = self._seed_uv[k] + np.einsum("nij,nj->ni", self._seed_step[k],
+                                                   p - self._seed_points[k])
         proj = self.surface.project(p, uv_seed=np.asarray(uv_seed, dtype=float), normals=True,
                                     converged_step=DISTANCE_CONVERGED_STEP)
         uv = proj.uv
