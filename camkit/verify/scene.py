@@ -220,7 +220,7 @@ class CollisionScene:
     surface_uv: np.ndarray
     clear_uv: np.ndarray
     clear_tolerance: float
-    # built on first use (``_lazy``); a band from ``near`` shares its parent's ``_clear``
+    # built on first use (``_lazy``); a band from ``band`` or ``near`` shares its parent's ``_clear``
     # and ``_points`` (same meshes), but has its own ``_gouge``
     _gouge: fcl.CollisionObject | None = field(init=False, repr=False, default=None)
     _clear: fcl.CollisionObject | None = field(init=False, repr=False, default=None)
@@ -320,6 +320,7 @@ class CollisionScene:
                                                                  strict=True))
         if region[0][0] >= region[0][1] or region[1][0] >= region[1][1]:
             return self
+        self._clear_bvh()  # built once here, so that every band shares it
         fine = self._with_fine(surface, side, region)
         return self if fine is None else fine.near(points, reach)
 
