@@ -18,7 +18,7 @@ import json
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -46,7 +46,13 @@ from camkit.toolpath.frames import AcrossCurve, PassCurve, tool_side_sign
 from camkit.toolpath.interpolation import RationalInterpolation
 from camkit.toolpath.links import escape, plan_links
 from camkit.toolpath.orientation import OrientationRules
-from camkit.toolpath.plan import CL_GOUGE_FRACTION, PassResult, PassSettings, plan_pass
+from camkit.toolpath.plan import (
+    CL_GOUGE_FRACTION,
+    PassResult,
+    PassSettings,
+    certificate_line,
+    plan_pass,
+)
 from camkit.verify.motion_check import Limits, MotionCheck
 from camkit.verify.obstacles import load_fixtures, merge_obstacles, patch_obstacles
 from camkit.verify.scene import CLEARANCE_MESH_FRACTION
@@ -221,6 +227,9 @@ class RunContext:
         The share of ``gouge_tolerance`` kept for the machine's linear interpolation.
     patch : str or None
         The patch of a multi-patch file it machines (None: the surface's one).
+    certifier : Executor or None
+        A helper process that computes the passes' certificates (``verification:
+        sampled``) while this one checks the machine's path; None: in this process.
     """
 
     config: PipelineConfig
@@ -229,6 +238,7 @@ class RunContext:
     interpolation: RationalInterpolation
     apt_tol: float
     patch: str | None = None
+    certifier: Executor | None = None
 
     @property
     def surface(self) -> Surface:
@@ -402,8 +412,9 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
     op = ctx.config.operation
     t = time.perf_counter()
     band = ctx.verifier.for_pass(curve)
+    certify = None if ctx.certifier is None else (lambda mo: band.certify_in(ctx.certifier, mo))
     res = plan_pass(curve, band, ctx.settings, ctx.interpolation,
-                    progress=(lambda m: _say(progress, m)) if progress else None)
+                    progress=(lambda m: _say(progress, m)) if progress else None, certify=certify)
     times["plan"] += time.perf_counter() - t
     t = time.perf_counter()
     x = machine_samples(res.motion, band.cutter.radius, ctx.apt_tol)
@@ -426,6 +437,9 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
         mp = machine_pass(ctx.config.machine, ctx.config.output.gcode, res.motion, x, band, curve,
                           ctx.apt_tol, apt_limits, APT_CHECK_SAMPLES, len(res.check.fit_w) - 1,
                           label=f"pass {curve.label}")
+    if isinstance(res.certificate, Future):  # computed by the helper meanwhile
+        res = replace(res, certificate=res.certificate.result())
+        _say(progress, f"pass {curve.label}: " + certificate_line(res.certificate))
     times["post"] += time.perf_counter() - t
     return PassOutcome(res, x, tips, axes, apt_check, band.fcl_swept_bottom, mp,
                        ctx.surface.name)
@@ -515,6 +529,10 @@ def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
         _WORKER_CONTEXT.update({c.patch: c for c in ctxs})
         with ProcessPoolExecutor(max_workers=workers) as pool:
             return _plan_with(ctxs, pool, progress, stages)
+    if executor is None and (op.workers or os.cpu_count() or 1) > 1 and op.verification == "sampled":
+        # one pass in this process: a second core computes its certificate meanwhile
+        with ProcessPoolExecutor(max_workers=1) as helper:
+            return _plan_with([replace(c, certifier=helper) for c in ctxs], None, progress, stages)
     return _plan_with(ctxs, executor, progress, stages)
 
 

@@ -306,6 +306,22 @@ def _saddle_config(tmp_path, verification):
             "output": {"dir": str(tmp_path / "out")}}
 
 
+def test_a_helper_process_computes_the_same_certificate(tmp_path):
+    """With a second worker a one-pass run computes the certificate in a helper process
+    while it checks the machine's path: the same certificate and outputs as in this
+    process."""
+    out = []
+    for workers in (1, 2):
+        cfg = _saddle_config(tmp_path, "sampled")
+        cfg["operation"]["workers"] = workers
+        res = camkit.run(cfg, write=False)
+        cert = dict(res.summary["passes"][0]["certificate"])
+        assert cert.pop("seconds") > 0
+        out.append((cert, res.passes[0].tips))
+    assert out[0][0] == out[1][0] and out[0][0]["certified"]
+    np.testing.assert_array_equal(out[0][1], out[1][1])
+
+
 @pytest.mark.parametrize("verification", ["sampled", "certified"])
 def test_verification_key_decides_the_loop(tmp_path, monkeypatch, verification):
     """A certificate that fails where the samples pass: ``certified`` refines there (a
@@ -329,7 +345,9 @@ def test_verification_key_decides_the_loop(tmp_path, monkeypatch, verification):
         return c
 
     monkeypatch.setattr(vmod.Verifier, "certify", certify)
-    res = camkit.run(_saddle_config(tmp_path, verification), write=False)
+    cfg = _saddle_config(tmp_path, verification)
+    cfg["operation"]["workers"] = 1  # in this process, where the calls are counted
+    res = camkit.run(cfg, write=False)
     cert = res.summary["passes"][0]["certificate"]
     if verification == "certified":
         assert len(calls) == 2 and calls[1] > calls[0]           # more CLs, then certified

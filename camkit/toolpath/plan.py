@@ -32,7 +32,7 @@ from camkit.verify.certificate import Certificate
 from camkit.verify.motion_check import MotionCheck
 from camkit.verify.verifier import Verifier
 
-__all__ = ["PassSettings", "PassResult", "Round", "plan_pass", "MIN_GAP_FRACTION"]
+__all__ = ["PassSettings", "PassResult", "Round", "plan_pass", "certificate_line", "MIN_GAP_FRACTION"]
 
 #: A supplementary CC point closer than this fraction of its interval to an existing CC
 #: point is moved to the middle of the interval instead.
@@ -197,7 +197,8 @@ def _infeasible(curve, w, ori: Orientation, idx, rules: OrientationRules, verifi
 
 def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
               interpolation: Interpolation | None = None,
-              progress: Callable[[str], None] | None = None) -> PassResult:
+              progress: Callable[[str], None] | None = None,
+              certify: Callable | None = None) -> PassResult:
     """Plan, verify and modify one pass.
 
     Parameters
@@ -211,6 +212,12 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         :class:`~camkit.toolpath.interpolation.RationalInterpolation`.
     progress : callable, optional
         ``progress(message)`` for a line on each round.
+    certify : callable, optional
+        ``certify(motion)``: the certificate of a motion that passes the checks; default
+        :meth:`Verifier.certify`. With ``verification: sampled`` it decides nothing, and it
+        may return a ``concurrent.futures.Future`` (computed beside the work that follows,
+        :meth:`Verifier.certify_in`), which :attr:`PassResult.certificate` then holds for
+        the caller to resolve.
 
     Returns
     -------
@@ -253,10 +260,10 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
                      f"tolerance")
         certificate = None
         if check.ok and isinstance(path, RationalMotion):
-            certificate = verifier.certify(path)
-            if progress:
-                progress(f"pass {curve.label} round {it}: "
-                         + _certificate_line(certificate))
+            deferred = certify is not None and settings.verification == "sampled"
+            certificate = certify(path) if deferred else verifier.certify(path)
+            if progress and not deferred:
+                progress(f"pass {curve.label} round {it}: " + certificate_line(certificate))
         decided = (not settings.correct or
                    (check.ok and (settings.verification == "sampled" or certificate is None
                                   or certificate.certified)))
@@ -267,7 +274,7 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
                 f"pass {curve.label}: the verify-and-modify loop did not "
                 f"converge in max_iterations={settings.max_iterations}: "
                 + (_worst(curve, check, path, verifier) if not check.ok
-                   else _certificate_line(certificate)))
+                   else certificate_line(certificate)))
         if check.ok:  # sampled checks pass, the certificate does not: refine where it fails
             new_w = _at_motion(curve, interpolation, path, cls, radius,
                                np.array([certificate.worst_x]))
@@ -281,7 +288,7 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
                       curve.reverse, curve.across)
 
 
-def _certificate_line(c: Certificate) -> str:
+def certificate_line(c: Certificate) -> str:
     """One line on a certificate."""
     head = "certified" if c.certified else "not certified"
     where = (f", witness {c.witness.depth:.3g} deep at x={c.witness.x:.6g}" if c.witness else

@@ -227,6 +227,14 @@ class Verifier:
                               z_split=self.checker.side_z_min, resolution=resolution,
                               distance=self.checker.distance)
 
+    def certify_in(self, executor, motion: RationalMotion, resolution: float | None = None):
+        """:meth:`certify` as a task of ``executor`` (a process pool): a
+        ``concurrent.futures.Future`` of the same :class:`Certificate`. The task gets this
+        verifier without its FCL objects (they cannot be pickled; the certificate needs
+        none of them)."""
+        return executor.submit(_certify, replace(self, scene=None, obstacles=None), motion,
+                               resolution)
+
     def confirm(self, motion: RationalMotion, curve: PassCurve, check: MotionCheck,
                 tolerance: float) -> MotionCheck:
         """Re-check a passing motion at the parameters it will be written at (its GOTOs,
@@ -234,6 +242,11 @@ class Verifier:
         midpoints); see :func:`camkit.verify.motion_check.confirm`."""
         x = machine_samples(motion, self.cutter.radius, tolerance)
         return mc.confirm(self, motion, curve, check, x)
+
+
+def _certify(verifier: Verifier, motion, resolution):
+    """:meth:`Verifier.certify` in a worker process (:meth:`Verifier.certify_in`)."""
+    return verifier.certify(motion, resolution)
 
 
 def pass_points(curve: PassCurve, spacing: float) -> np.ndarray:
