@@ -12,7 +12,8 @@ Cases (the paper's surface and pass, ``pipelines/paper_example.yaml``):
 
 Each run is a fresh process doing what ``camkit run`` does (``write=False``): its wall
 time (interpreter start and imports included), the time inside ``camkit.run``, its peak
-RSS and the CLs of the result. ``--baseline DIR`` is a checkout of an older camkit
+RSS (its own plus its largest helper process's: a one-pass run computes its certificate in
+one) and the CLs of the result. ``--baseline DIR`` is a checkout of an older camkit
 installed in its own environment (``DIR/.venv/bin/python``, or give ``--baseline-python``);
 then every case runs alternately in both, ``--repeats`` times each, and the table shows
 the median of each and their ratio.
@@ -42,7 +43,7 @@ CASES = {
 }
 
 RUNNER = r"""
-import json, sys, time
+import json, resource, sys, time
 t0 = time.perf_counter()
 import camkit
 cfg = json.loads(sys.stdin.read())
@@ -55,7 +56,9 @@ print(json.dumps({"run_s": t2 - t1, "import_s": t1 - t0, "n_cl": sum(q["n_cl"] f
                   "max_deviation": max(q["max_deviation"] for q in p),
                   "apt_max_gouge": max(q["apt"]["max_gouge"] for q in p),
                   "apt_max_deviation": max(q["apt"]["max_deviation"] for q in p),
-                  "collisions": sum(q["collisions"] for q in p)}))
+                  "collisions": sum(q["collisions"] for q in p),
+                  "self_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "helper_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024}))
 """
 
 
@@ -74,7 +77,7 @@ def run_measured(python, cfg, cwd):
                             stderr=subprocess.PIPE, text=True, cwd=cwd)
     proc.stdin.write(json.dumps(cfg))
     proc.stdin.close()
-    _, status, usage = os.wait4(proc.pid, 0)
+    _, status, _ = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t
     out, err = proc.stdout.read(), proc.stderr.read()
     proc.stdout.close()
@@ -82,7 +85,9 @@ def run_measured(python, cfg, cwd):
     proc.returncode = os.waitstatus_to_exitcode(status)
     if proc.returncode:
         raise SystemExit(f"{python}: run failed: {err.strip().splitlines()[-1]}")
-    return json.loads(out), wall, usage.ru_maxrss / 1024
+    res = json.loads(out)
+    # the process's own peak plus its largest helper's (a one-pass run certifies in one)
+    return res, wall, res["self_rss_mb"] + res["helper_rss_mb"]
 
 
 def main(argv=None):

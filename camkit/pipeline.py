@@ -518,10 +518,20 @@ def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
     Plan
     """
     stages = _Stages()
-    ctxs = [run_context(config, progress, stages, patch=n) for n in machined_patches(config)]
+    patches = machined_patches(config)
     op = config.operation
-    jobs = len(op.passes) * len(ctxs)
+    jobs = len(op.passes) * len(patches)
     workers = min(op.workers or os.cpu_count() or 1, max(jobs, 2 if op.stepover else 1))
+    if (executor is None and workers == 1 and (op.workers or os.cpu_count() or 1) > 1
+            and op.verification == "sampled"):
+        # one pass in this process: a second core computes its certificate meanwhile; the
+        # helper starts before the scenes are built, so that it holds none of their memory
+        with ProcessPoolExecutor(max_workers=1) as helper:
+            helper.submit(int).result()
+            ctxs = [replace(run_context(config, progress, stages, patch=n), certifier=helper)
+                    for n in patches]
+            return _plan_with(ctxs, None, progress, stages)
+    ctxs = [run_context(config, progress, stages, patch=n) for n in patches]
     if executor is None and workers > 1:
         # forked workers start with the contexts (no scene rebuilt)
         _WORKER_CONTEXT.clear()
@@ -529,10 +539,6 @@ def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
         _WORKER_CONTEXT.update({c.patch: c for c in ctxs})
         with ProcessPoolExecutor(max_workers=workers) as pool:
             return _plan_with(ctxs, pool, progress, stages)
-    if executor is None and (op.workers or os.cpu_count() or 1) > 1 and op.verification == "sampled":
-        # one pass in this process: a second core computes its certificate meanwhile
-        with ProcessPoolExecutor(max_workers=1) as helper:
-            return _plan_with([replace(c, certifier=helper) for c in ctxs], None, progress, stages)
     return _plan_with(ctxs, executor, progress, stages)
 
 
