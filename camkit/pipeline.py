@@ -44,7 +44,7 @@ from camkit.toolpath.finish import (
 )
 from camkit.toolpath.frames import AcrossCurve, PassCurve, tool_side_sign
 from camkit.toolpath.interpolation import RationalInterpolation
-from camkit.toolpath.links import escape, plan_links
+from camkit.toolpath.links import PassEnds, escape, pass_ends, plan_links
 from camkit.toolpath.orientation import OrientationRules
 from camkit.toolpath.plan import (
     CL_GOUGE_FRACTION,
@@ -98,6 +98,9 @@ class PassOutcome:
         The pass as the machine's blocks (``output.gcode``), verified as it moves.
     patch : str
         The name of the patch it cuts.
+    ends : PassEnds or None
+        Its checked approach and retract (:func:`camkit.toolpath.links.pass_ends`),
+        chosen where it was planned; None: none is clear (the links report it).
     """
 
     result: PassResult
@@ -108,6 +111,7 @@ class PassOutcome:
     fcl_swept_bottom: bool
     machine: MachinePass | None = None
     patch: str = ""
+    ends: PassEnds | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -370,14 +374,34 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
         skipped, times
 
 
+def _link_pass(verifier: Verifier, result: PassResult, tips, axes):
+    """A pass as the links see it: GOTO tips and axes, and the tool-side unit normals at
+    its first and last CC point."""
+    uv = result.cls.uv[[0, -1]]
+    return tips, axes, verifier.side * verifier.surface.normal(uv[:, 0], uv[:, 1])
+
+
+def _link_args(ctx: RunContext):
+    """``(verifier, clearance, limits, reach)`` of the links of ``ctx``'s passes."""
+    op, v = ctx.config.operation, ctx.verifier
+    return (v, ctx.config.output.rapid_clearance,
+            Limits(deviation=op.tolerance, gouge=op.gouge_tolerance), PASS_REACH * v.cutter.radius)
+
+
+def _pass_ends(ctx: RunContext, result: PassResult, tips, axes) -> PassEnds | None:
+    """The pass's checked approach and retract, or None where one has no clear route
+    (:func:`camkit.toolpath.links.plan_links` then reports it, by the pass's place)."""
+    try:
+        return pass_ends(_link_pass(ctx.verifier, result, tips, axes), *_link_args(ctx))
+    except InfeasibleError:
+        return None
+
+
 def _escape(ctx: RunContext, o: PassOutcome):
     """Why the tool cannot get from the safe plane into the pass ``o`` and back
     (:func:`camkit.toolpath.links.escape`), or None."""
-    op, v = ctx.config.operation, ctx.verifier
-    uv = o.result.cls.uv[[0, -1]]
-    limits = Limits(deviation=op.tolerance, gouge=op.gouge_tolerance)
-    return escape((o.tips, o.axes, v.side * v.surface.normal(uv[:, 0], uv[:, 1])), v,
-                  ctx.config.output.rapid_clearance, limits, PASS_REACH * v.cutter.radius)
+    return escape(_link_pass(ctx.verifier, o.result, o.tips, o.axes), *_link_args(ctx),
+                  ends=o.ends)
 
 
 def _pieces(curve: PassCurve, e: InfeasibleError, radius):
@@ -437,12 +461,13 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
         mp = machine_pass(ctx.config.machine, ctx.config.output.gcode, res.motion, x, band, curve,
                           ctx.apt_tol, apt_limits, APT_CHECK_SAMPLES, len(res.check.fit_w) - 1,
                           label=f"pass {curve.label}")
+    ends = _pass_ends(ctx, res, tips, axes)
     if isinstance(res.certificate, Future):  # computed by the helper meanwhile
         res = replace(res, certificate=res.certificate.result())
         _say(progress, f"pass {curve.label}: " + certificate_line(res.certificate))
     times["post"] += time.perf_counter() - t
     return PassOutcome(res, x, tips, axes, apt_check, band.fcl_swept_bottom, mp,
-                       ctx.surface.name)
+                       ctx.surface.name, ends)
 
 
 #: Per worker process: the contexts of the config it planned last, by patch (FCL objects
@@ -829,12 +854,9 @@ def _plan_with(ctxs, executor, progress, stages: _Stages) -> Plan:
 def _links(verifiers, outcomes, clearance, limits: Limits):
     """The checked non-cutting routes of the program (:func:`camkit.toolpath.links.plan_links`),
     each pass's with the verifier of its patch."""
-    passes = []
-    for v, o in zip(verifiers, outcomes, strict=True):
-        uv = o.result.cls.uv[[0, -1]]
-        passes.append((o.tips, o.axes, v.side * v.surface.normal(uv[:, 0], uv[:, 1])))
+    passes = [_link_pass(v, o.result, o.tips, o.axes) for v, o in zip(verifiers, outcomes, strict=True)]
     return plan_links(passes, list(verifiers), clearance, limits,
-                      PASS_REACH * verifiers[0].cutter.radius)
+                      PASS_REACH * verifiers[0].cutter.radius, ends=[o.ends for o in outcomes])
 
 
 def _pass_summary(o: PassOutcome):

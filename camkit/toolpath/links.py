@@ -40,8 +40,8 @@ import numpy as np
 from camkit.errors import InfeasibleError
 from camkit.motion.linear import interpolate_tip_axis, pose_matrices
 
-__all__ = ["Route", "PassLinks", "plan_links", "axial_links", "LINK_SPACING", "LEAD_DISTANCE",
-           "LEAD_LIFT", "APPROACH_ROUTES", "LINK_ROUTES"]
+__all__ = ["Route", "PassLinks", "PassEnds", "pass_ends", "plan_links", "axial_links",
+           "LINK_SPACING", "LEAD_DISTANCE", "LEAD_LIFT", "APPROACH_ROUTES", "LINK_ROUTES"]
 
 #: Largest tip travel between the checked samples of a non-cutting move, in cutter radii.
 LINK_SPACING = 0.25
@@ -214,7 +214,8 @@ def _safe_height(verifiers, clearance, radius):
     return max(tops, default=0.0) + clearance + radius
 
 
-def escape(pass_, verifier, clearance: float, limits, reach: float) -> str | None:
+def escape(pass_, verifier, clearance: float, limits, reach: float,
+           ends: PassEnds | None = None) -> str | None:
     """Whether a pass can be entered from and left to the ``safe`` plane: None when its
     approach and retract (:func:`plan_links`) and the moves straight up from their far
     ends to the plane are clear, else why not (one line). A pass that passes this can be
@@ -226,14 +227,17 @@ def escape(pass_, verifier, clearance: float, limits, reach: float) -> str | Non
         As one item of :func:`plan_links`' ``passes``.
     verifier, clearance, limits, reach
         As :func:`plan_links`.
+    ends : PassEnds, optional
+        Its approach and retract if already chosen (:func:`pass_ends`).
     """
-    try:
-        links, _ = plan_links([pass_], verifier, clearance, limits, reach)
-    except InfeasibleError as e:
-        return str(e)
+    if ends is None:
+        try:
+            ends = pass_ends(pass_, verifier, clearance, limits, reach)
+        except InfeasibleError as e:
+            return str(e)
     checker = _MoveChecker(verifier, reach, limits)
     z_safe = _safe_height([verifier], clearance, verifier.cutter.radius)
-    ap, rt = links[0].approach, links[0].retract
+    ap, rt = ends.approach, ends.retract
     for name, t, a in (("retract", rt.tips[-1], rt.axes[-1]), ("approach", ap.tips[0], ap.axes[0])):
         if t[2] < z_safe:
             top = np.array([t[0], t[1], z_safe])
@@ -248,7 +252,62 @@ def escape(pass_, verifier, clearance: float, limits, reach: float) -> str | Non
     return None
 
 
-def plan_links(passes, verifier, clearance: float, limits, reach: float):
+@dataclass(frozen=True, eq=False)
+class PassEnds:
+    """The checked approach and retract of one pass (:func:`pass_ends`).
+
+    Attributes
+    ----------
+    approach, retract : Route
+    samples : int
+        Poses checked to choose them (the routes tried included).
+    worst : float
+        Deepest intrusion of the chosen routes (within ``limits.gouge``).
+    """
+
+    approach: Route
+    retract: Route
+    samples: int
+    worst: float
+
+
+def pass_ends(pass_, verifier, clearance: float, limits, reach: float,
+              name: str = "pass 0") -> PassEnds:
+    """Choose and check the approach and retract of one pass (module notes): what
+    :func:`plan_links` does for each pass, on its own (the pass's worker can do it).
+
+    Parameters
+    ----------
+    pass_ : (tips (m, 3), axes (m, 3), normals (2, 3))
+        As one item of :func:`plan_links`' ``passes``.
+    verifier, clearance, limits, reach
+        As :func:`plan_links` (the pass's verifier).
+    name : str
+        How an error names the pass.
+
+    Raises
+    ------
+    InfeasibleError
+        An end with no clear route.
+    """
+    checker = _MoveChecker(verifier, reach, limits)
+    r = verifier.cutter.radius
+    tips, axes, normals = pass_
+    tips, axes = np.asarray(tips, float), np.asarray(axes, float)
+    t0, t1 = tips[0], tips[-1]
+    n0, n1 = (np.asarray(n, float) for n in normals)
+    approach = _choose(
+        checker, f"approach of {name}",
+        _approach_candidates(t0, axes[0], _unit(tips[0] - tips[1]), n0, clearance, r, True),
+        lambda p, a, t0=t0, a0=axes[0]: (np.vstack([p, t0]), np.vstack([a, a0])))
+    retract = _choose(
+        checker, f"retract of {name}",
+        _approach_candidates(t1, axes[-1], _unit(tips[-1] - tips[-2]), n1, clearance, r, False),
+        lambda p, a, t1=t1, a1=axes[-1]: (np.vstack([t1, p]), np.vstack([a1, a])))
+    return PassEnds(approach, retract, checker.samples, checker.worst)
+
+
+def plan_links(passes, verifier, clearance: float, limits, reach: float, ends=None):
     """Choose and check the non-cutting routes of a program (module notes).
 
     Parameters
@@ -265,6 +324,9 @@ def plan_links(passes, verifier, clearance: float, limits, reach: float):
         A move is clear when it cuts no deeper than ``limits.gouge``.
     reach : float
         Band radius of the checks (:meth:`Verifier.move_intrusion`).
+    ends : sequence of (PassEnds or None), optional
+        Each pass's approach and retract as :func:`pass_ends` chose them (where the pass
+        was planned); None: chosen here.
 
     Returns
     -------
@@ -283,21 +345,13 @@ def plan_links(passes, verifier, clearance: float, limits, reach: float):
     checkers = [own.setdefault(id(v), _MoveChecker(v, reach, limits)) for v in verifiers]
     r = verifiers[0].cutter.radius if verifiers else 0.0
     z_safe = _safe_height(verifiers, clearance, r)
-    ends = []
-    for i, (tips, axes, normals) in enumerate(passes):
-        checker = checkers[i]
-        tips, axes = np.asarray(tips, float), np.asarray(axes, float)
-        t0, t1 = tips[0], tips[-1]
-        n0, n1 = (np.asarray(n, float) for n in normals)
-        approach = _choose(
-            checker, f"approach of pass {i}",
-            _approach_candidates(t0, axes[0], _unit(tips[0] - tips[1]), n0, clearance, r, True),
-            lambda p, a, t0=t0, a0=axes[0]: (np.vstack([p, t0]), np.vstack([a, a0])))
-        retract = _choose(
-            checker, f"retract of pass {i}",
-            _approach_candidates(t1, axes[-1], _unit(tips[-1] - tips[-2]), n1, clearance, r, False),
-            lambda p, a, t1=t1, a1=axes[-1]: (np.vstack([t1, p]), np.vstack([a1, a])))
-        ends.append((approach, retract))
+    ends = list(ends) if ends is not None else [None] * len(passes)
+    for i, pass_ in enumerate(passes):
+        if ends[i] is None:
+            ends[i] = pass_ends(pass_, verifiers[i], clearance, limits, reach, f"pass {i}")
+    samples = sum(e.samples for e in ends)
+    worst = max((e.worst for e in ends), default=0.0)
+    ends = [(e.approach, e.retract) for e in ends]
     links, moves = [], 0
     for i, (approach, retract) in enumerate(ends):
         moves += len(approach.tips) + len(retract.tips)
@@ -314,8 +368,8 @@ def plan_links(passes, verifier, clearance: float, limits, reach: float):
                                   np.vstack([ta, p, tb]), np.vstack([aa, a, ab])))
             moves += len(to_next.tips) + 1
         links.append(PassLinks(approach, retract, to_next))
-    record = {"moves": moves, "samples": sum(c.samples for c in own.values()),
-              "max_intrusion": max((c.worst for c in own.values()), default=0.0),
+    record = {"moves": moves, "samples": samples + sum(c.samples for c in own.values()),
+              "max_intrusion": max([worst] + [c.worst for c in own.values()]),
               "routes": [{"approach": pl.approach.kind, "retract": pl.retract.kind,
                           "to_next": None if pl.to_next is None else pl.to_next.kind}
                          for pl in links]}
