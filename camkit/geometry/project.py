@@ -101,16 +101,12 @@ class Projection:
         Unit (limit) normals at ``uv``, the values of
         :meth:`~camkit.geometry.surface.Surface.normal` there; only when asked for with
         ``normals=True`` (else None).
-    su, sv : ndarray (n, 3) or None
-        The partials at ``uv`` (with ``normals=True``).
     """
 
     uv: np.ndarray
     point: np.ndarray
     distance: np.ndarray
     normal: np.ndarray | None = None
-    su: np.ndarray | None = None
-    sv: np.ndarray | None = None
 
 
 def project(surface: Surface, points, uv_seed=None, normals: bool = False,
@@ -165,11 +161,8 @@ def project(surface: Surface, points, uv_seed=None, normals: bool = False,
         final[:, miss] = surface._scattered_array(uv[miss, 0], uv[miss, 1], nfields // 2)
     pt = final[_PT]
     dist = np.linalg.norm(pt - P, axis=-1)
-    if not normals:
-        return Projection(uv=uv, point=pt, distance=dist)
-    su, sv = final[_SU], final[_SV]
-    return Projection(uv=uv, point=pt, distance=dist, normal=_unit_normals(surface, uv, su, sv),
-                      su=su, sv=sv)
+    nrm = _unit_normals(surface, uv, final[_SU], final[_SV]) if normals else None
+    return Projection(uv=uv, point=pt, distance=dist, normal=nrm)
 
 
 def _unit_normals(surface: Surface, uv: np.ndarray, su: np.ndarray,

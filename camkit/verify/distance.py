@@ -17,7 +17,7 @@ from scipy.spatial import cKDTree
 from camkit.geometry.nearest import point_tree
 from camkit.geometry.surface import Surface
 
-__all__ = ["SurfaceDistance", "SEED_GRID", "tangent_steps"]
+__all__ = ["SurfaceDistance", "SEED_GRID"]
 
 #: Samples per direction of the seed grid of the projections (cKDTree over them).
 SEED_GRID = 96
@@ -39,7 +39,7 @@ EDGE_SAMPLES = 2000
 DISTANCE_CONVERGED_STEP = 1e-7
 
 
-def tangent_steps(su, sv):
+def _tangent_steps(su, sv):
     """Gauss-Newton step matrices ``(J^T J)^-1 J^T`` of ``J = [Su Sv]``: ``(n, 2, 3)``.
 
     ``uv + M (p - S(uv))`` is the parameter of the foot of ``p`` on the tangent plane at
@@ -72,7 +72,6 @@ class SurfaceDistance:
     _seed_uv: np.ndarray = field(init=False, repr=False)
     _seed_points: np.ndarray = field(init=False, repr=False)
     _seed_step: np.ndarray = field(init=False, repr=False)
-    _spacing: float = field(init=False, repr=False)
     boundary: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -85,27 +84,13 @@ class SurfaceDistance:
         object.__setattr__(self, "_tree", point_tree(pts))
         object.__setattr__(self, "_seed_uv", np.stack([uu.ravel(), vv.ravel()], axis=1))
         object.__setattr__(self, "_seed_points", pts)
-        object.__setattr__(self, "_seed_step", tangent_steps(grid.su.reshape(-1, 3),
+        object.__setattr__(self, "_seed_step", _tangent_steps(grid.su.reshape(-1, 3),
                                                               grid.sv.reshape(-1, 3)))
-        gap = max(np.linalg.norm(np.diff(grid.point, axis=ax), axis=-1).max() for ax in (0, 1))
-        object.__setattr__(self, "_spacing", float(gap))
         t = np.linspace(0.0, 1.0, EDGE_SAMPLES)
         eu, ev = u0 + t * (u1 - u0), v0 + t * (v1 - v0)
         uv = np.concatenate([np.stack([eu, np.full_like(t, v0)], 1), np.stack([eu, np.full_like(t, v1)], 1),
                              np.stack([np.full_like(t, u0), ev], 1), np.stack([np.full_like(t, u1), ev], 1)])
         object.__setattr__(self, "boundary", self.surface.evaluate(uv[:, 0], uv[:, 1]))
-
-    @property
-    def seed_spacing(self) -> float:
-        """Largest distance between neighbouring nodes of the seed grid (model units)."""
-        return self._spacing
-
-    def seeds(self, points):
-        """Projection seeds ``(n, 2)`` of ``points (n, 3)``: the nearest node of the seed
-        grid, moved along its tangent plane to within ``O(spacing^2)`` of the foot."""
-        p = np.asarray(points, dtype=float).reshape(-1, 3)
-        _, k = self._tree.query(p)  # one thread: an interrupt must not leave scipy worker threads running
-        return self._seed_uv[k] + np.einsum("nij,nj->ni", self._seed_step[k], p - self._seed_points[k])
 
     def __call__(self, points, uv_seed=None):
         """Signed distances and foot parameters.
@@ -115,7 +100,7 @@ class SurfaceDistance:
         points : (n, 3) array_like
             Workpiece coordinates.
         uv_seed : (n, 2) array_like, optional
-            Where each projection starts (default: :meth:`seeds`).
+            Where each projection starts (default: the nearest point of the seed grid).
 
         Returns
         -------
@@ -125,15 +110,12 @@ class SurfaceDistance:
         uv : (n, 2) ndarray
             Foot-point parameters.
         """
-        sd, proj = self.measure(points, uv_seed)
-        return sd, proj.uv
-
-    def measure(self, points, uv_seed=None):
-        """As :meth:`__call__`, with the whole projection: ``sd (n,)`` and the
-        :class:`~camkit.geometry.project.Projection` (foot points, normals, partials)."""
         p = np.asarray(points, dtype=float).reshape(-1, 3)
         if uv_seed is None:
-            uv_seed = self.seeds(p)
+            _, k = self._tree.query(p)  # one thread: an interrupt must not leave scipy worker threads running
+            # the grid node's tangent plane moves the seed to within O(spacing^2) of the foot
+            uv_seed = self._seed_uv[k] + np.einsum("nij,nj->ni", self._seed_step[k],
+                                                   p - self._seed_points[k])
         proj = self.surface.project(p, uv_seed=np.asarray(uv_seed, dtype=float), normals=True,
                                     converged_step=DISTANCE_CONVERGED_STEP)
         uv = proj.uv
@@ -147,4 +129,5 @@ class SurfaceDistance:
                    | (uv[:, 1] <= v0 + ev) | (uv[:, 1] >= v1 - ev))
         tangential = np.linalg.norm(offset - along[:, None] * normal, axis=1)
         beyond = on_edge & (tangential > EDGE_TANGENTIAL_FRACTION * np.linalg.norm(offset, axis=1))
-        return np.where(beyond, np.inf, along), proj
+        sd = np.where(beyond, np.inf, along)
+        return sd, uv

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from camkit.cutter import FlatEndCutter
-from camkit.verify.distance import SurfaceDistance, tangent_steps
+from camkit.verify.distance import SurfaceDistance
 
 __all__ = ["PoseChecks", "InterferenceChecker", "RIM_POINTS", "RINGS", "SIDE_AROUND", "SIDE_LEVELS"]
 
@@ -172,38 +172,13 @@ class InterferenceChecker:
     def _distances(self, matrices, local):
         """Signed distances ``(n, k)`` and foot parameters ``(n, k, 2)`` of the cutter
         points ``local (k, 3)`` at each pose, projected ``CHECK_BLOCK_POINTS`` at a time so
-        that the projection's temporaries stay small.
-
-        Consecutive poses are close (samples of a path): the points of every second pose
-        start from the feet of the same points at the pose before, moved along the
-        tangent plane there (:func:`~camkit.verify.distance.tangent_steps`), where the
-        point moved and lay off the surface by at most the seed grid's spacing (so that
-        this seed is nearer the foot than a grid node); the others from the seed grid.
-        """
+        that the projection's temporaries stay small."""
         n, k = len(matrices), len(local)
         sd, uv = np.empty((n, k)), np.empty((n, k, 2))
-        dist = self.distance
-        reach = dist.seed_spacing
-        step = 2 * max(1, CHECK_BLOCK_POINTS // (2 * k))
-        for i in range(0, n, step):  # blocks of whole poses, an even number
+        step = max(1, CHECK_BLOCK_POINTS // k)
+        for i in range(0, n, step):  # blocks of whole poses
             m = matrices[i:i + step]
             world = local @ m[:, :3, :3].transpose(0, 2, 1) + m[:, None, :3, 3]  # R p + t
-            first, later = world[0::2], world[1::2]
-            d0, proj = dist.measure(first.reshape(-1, 3))
-            sd[i:i + step:2], uv[i:i + step:2] = d0.reshape(-1, k), proj.uv.reshape(-1, k, 2)
-            if len(later) == 0:
-                continue
-            j = np.arange(later.size // 3)                  # the same point one pose before
-            q = later.reshape(-1, 3)
-            moved = np.linalg.norm(q - first.reshape(-1, 3)[j], axis=1)
-            warm = (moved <= reach) & (np.abs(d0[j]) <= reach)
-            seed = np.empty((len(q), 2))
-            if warm.any():
-                w = np.flatnonzero(warm)
-                steps = tangent_steps(proj.su[w], proj.sv[w])
-                seed[w] = proj.uv[w] + np.einsum("nij,nj->ni", steps, q[w] - proj.point[w])
-            if not warm.all():
-                seed[~warm] = dist.seeds(q[~warm])
-            d1, w1 = dist(q, uv_seed=seed)
-            sd[i + 1:i + step:2], uv[i + 1:i + step:2] = d1.reshape(-1, k), w1.reshape(-1, k, 2)
+            d, w = self.distance(world.reshape(-1, 3))
+            sd[i:i + step], uv[i:i + step] = d.reshape(len(m), k), w.reshape(len(m), k, 2)
         return sd, uv
