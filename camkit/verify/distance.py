@@ -72,6 +72,7 @@ class SurfaceDistance:
     _seed_uv: np.ndarray = field(init=False, repr=False)
     _seed_points: np.ndarray = field(init=False, repr=False)
     _seed_step: np.ndarray = field(init=False, repr=False)
+    _seed_reach: float = field(init=False, repr=False)
     boundary: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -85,7 +86,9 @@ class SurfaceDistance:
         object.__setattr__(self, "_seed_uv", np.stack([uu.ravel(), vv.ravel()], axis=1))
         object.__setattr__(self, "_seed_points", pts)
         object.__setattr__(self, "_seed_step", _tangent_steps(grid.su.reshape(-1, 3),
-                                                              grid.sv.reshape(-1, 3)))
+                                                               grid.sv.reshape(-1, 3)))
+        gap = max(np.linalg.norm(np.diff(grid.point, axis=ax), axis=-1).max() for ax in (0, 1))
+        object.__setattr__(self, "_seed_reach", float(gap))
         t = np.linspace(0.0, 1.0, EDGE_SAMPLES)
         eu, ev = u0 + t * (u1 - u0), v0 + t * (v1 - v0)
         uv = np.concatenate([np.stack([eu, np.full_like(t, v0)], 1), np.stack([eu, np.full_like(t, v1)], 1),
@@ -113,9 +116,13 @@ class SurfaceDistance:
         p = np.asarray(points, dtype=float).reshape(-1, 3)
         if uv_seed is None:
             _, k = self._tree.query(p)  # one thread: an interrupt must not leave scipy worker threads running
-            # the grid node's tangent plane moves the seed to within O(spacing^2) of the foot
-            uv_seed = self._seed_uv[k] + np.einsum("nij,nj->ni", self._seed_step[k],
-                                                   p - self._seed_points[k])
+            # a point within a grid spacing of its node (near the surface): the node's tangent
+            # plane moves the seed to within O(spacing^2) of the foot; a farther one keeps the
+            # node (a long step along the plane could leave the nearest sheet for another)
+            off = p - self._seed_points[k]
+            near = np.einsum("ij,ij->i", off, off) <= self._seed_reach ** 2
+            step = np.einsum("nij,nj->ni", self._seed_step[k], off)
+            uv_seed = self._seed_uv[k] + np.where(near[:, None], step, 0.0)
         proj = self.surface.project(p, uv_seed=np.asarray(uv_seed, dtype=float), normals=True,
                                     converged_step=DISTANCE_CONVERGED_STEP)
         uv = proj.uv
