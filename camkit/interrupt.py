@@ -13,14 +13,38 @@ outputs intact or publishes all of its own.
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 
-__all__ = ["handler", "arm", "disarm", "raise_if_requested", "shielded", "STOP_SIGNALS"]
+__all__ = ["handler", "arm", "disarm", "raise_if_requested", "shielded", "worker_pool_options",
+           "STOP_SIGNALS"]
 
 #: The signals that ask a run to stop.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 _state = {"armed": False, "requested": False}
+#: ``prctl`` option: the signal a process gets when the one that started it dies (Linux).
+PR_SET_PDEATHSIG = 1
+
+
+def worker_pool_options() -> dict:
+    """Keyword arguments of every ``ProcessPoolExecutor`` of a run: its workers die with
+    the run (:func:`_die_with`)."""
+    return {"initializer": _die_with, "initargs": (os.getpid(),)}
+
+
+def _die_with(run_pid: int) -> None:
+    """Worker initializer: SIGKILL when the run dies. A run killed outright must not leave
+    a worker behind, busy and holding the run's output pipes. Linux only (``prctl``);
+    elsewhere a worker ends when its queue closes."""
+    import ctypes
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != run_pid:  # the run died before the request took effect
+        os._exit(1)
 
 
 def handler(signum, frame):

@@ -28,6 +28,7 @@ from camkit import __version__
 from camkit.cutter import FlatEndCutter, Holder
 from camkit.errors import DegenerateError, InfeasibleError, InputError
 from camkit.geometry.surface import Surface
+from camkit.interrupt import worker_pool_options
 from camkit.io.pipeline_config import PipelineConfig, load_pipeline, pipeline_from_dict
 from camkit.io.surface_file import load_model, load_surface
 from camkit.machine.post import check_rapids, machine_summary, program_passes
@@ -551,7 +552,7 @@ def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
             and op.verification == "sampled"):
         # one pass in this process: a second core computes its certificate meanwhile; the
         # helper starts before the scenes are built, so that it holds none of their memory
-        with ProcessPoolExecutor(max_workers=1) as helper:
+        with ProcessPoolExecutor(max_workers=1, **worker_pool_options()) as helper:
             helper.submit(int).result()
             ctxs = [replace(run_context(config, progress, stages, patch=n), certifier=helper)
                     for n in patches]
@@ -562,7 +563,7 @@ def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
         _WORKER_CONTEXT.clear()
         _WORKER_CONTEXT["config"] = config
         _WORKER_CONTEXT.update({c.patch: c for c in ctxs})
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with ProcessPoolExecutor(max_workers=workers, **worker_pool_options()) as pool:
             return _plan_with(ctxs, pool, progress, stages)
     return _plan_with(ctxs, executor, progress, stages)
 

@@ -85,6 +85,40 @@ def test_two_runs_are_byte_identical_and_rerun_is_idempotent(tmp_path):
     assert sorted(p.name for p in b.iterdir()) == ["cl.csv", "motion.json", "summary.json", "toolpath.apt"]
 
 
+def _children(pid):
+    """Process ids whose parent is ``pid`` (Linux /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"),
+                    reason="workers die with the run through prctl, a Linux call")
+def test_a_run_killed_outright_leaves_no_worker_behind(tmp_path):
+    """The one-pass run's certificate helper dies with the run: after a SIGKILL during
+    planning nothing holds the run's pipes and no helper is left."""
+    proc = _run(tmp_path / "out")
+    for line in iter(proc.stderr.readline, b""):
+        if b"round 0" in line:  # planning: the helper is up
+            break
+    helpers = _children(proc.pid)
+    assert helpers
+    proc.kill()
+    proc.wait(timeout=60)
+    proc.communicate(timeout=60)  # returns: no worker holds the pipes
+    deadline = time.monotonic() + 30
+    while any(Path(f"/proc/{p}").exists() for p in helpers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(Path(f"/proc/{p}").exists() for p in helpers)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
 def test_a_killed_run_leaves_the_previous_outputs_intact(tmp_path, sig):

@@ -47,6 +47,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from camkit.interrupt import worker_pool_options
 from camkit.motion.linear import axis_frames, interpolate_tip_axis
 from camkit.progress import Progress
 from camkit.removal.mesh import check_manifold, manifold_arrays, to_manifold, to_trimesh
@@ -474,7 +475,8 @@ def machine(stock, tips, axes, radius, length, *, surface=None, band=None,
                 bar.update()
         else:
             ctx = mp.get_context("spawn" if os.name == "nt" else "fork")
-            with ProcessPoolExecutor(max_workers=processes, mp_context=ctx) as pool:
+            with ProcessPoolExecutor(max_workers=processes, mp_context=ctx,
+                                     **worker_pool_options()) as pool:
                 for r in pool.map(_tile_job, jobs):
                     results.append(r)
                     bar.update()
