@@ -5,31 +5,13 @@ a few lines of binomial arithmetic (Farin, *Curves and Surfaces for CAGD*, ch. 4
 """
 from __future__ import annotations
 
-from functools import cache
-from math import comb
-
 import numpy as np
+
+from camkit.geometry import basis
+from camkit.geometry.basis import binomials
 
 __all__ = ["bernstein", "bernstein_derivative", "de_casteljau_split", "binomials",
            "bernstein_to_power"]
-
-
-@cache
-def binomials(n):
-    """``C(n, i)`` for ``i = 0..n`` as a read-only float array ``(n + 1,)``."""
-    out = np.array([comb(n, i) for i in range(n + 1)], dtype=float)
-    out.setflags(write=False)
-    return out
-
-
-def _powers(x, n):
-    """``x^i`` for ``i = 0..n`` by repeated products: ``(..., n + 1)`` for ``x (..., 1)``."""
-    out = np.empty(x.shape[:-1] + (n + 1,))
-    out[..., 0] = 1.0
-    if n:
-        out[..., 1:] = x
-        np.cumprod(out[..., 1:], axis=-1, out=out[..., 1:])
-    return out
 
 
 def bernstein(n, t):
@@ -46,8 +28,9 @@ def bernstein(n, t):
     -------
     (..., n + 1) ndarray
     """
-    t = np.asarray(t, dtype=float)[..., None]
-    return binomials(n) * _powers(t, n) * _powers(1.0 - t, n)[..., ::-1]
+    t = np.asarray(t, dtype=float)
+    # the surface evaluation's basis (:func:`camkit.geometry.basis.bernstein`), any shape
+    return basis.bernstein(t.reshape(-1), n, 0)[0].T.reshape(t.shape + (n + 1,))
 
 
 def bernstein_derivative(n, t, order=1):

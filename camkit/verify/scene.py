@@ -429,7 +429,8 @@ class CollisionScene:
             return coarse
         pieces = _bottom_pieces(radius)
         a, b = self._world(start[todo], pieces), self._world(end[todo], pieces)
-        ga, gb = self._world(start[todo], _back_group(radius)), self._world(end[todo], _back_group(radius))
+        group = _back_group(radius)
+        ga, gb = self._world(start[todo], group), self._world(end[todo], group)
 
         def hits(i, j):
             return self._hull_hits(np.concatenate([a[i, j], b[i, j]]), target)
