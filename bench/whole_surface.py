@@ -3,6 +3,7 @@
 Run by hand::
 
     python bench/whole_surface.py [--scallops 0.01,0.002] [--no-camkit] [--no-ocl]
+                                  [--surface paper|gentle] [--direction v|u]
 
 For each scallop height ``h``:
 
@@ -21,6 +22,11 @@ then both programs' ``toolpath.apt`` through ``camkit verify`` (material-removal
 simulation, offset stock; ``--cutter ball`` for OpenCAMLib's; tolerance ``min(0.01, h)``):
 the largest gouge, the largest material left and the share of the surface left above
 the tolerance.
+
+``--surface gentle`` runs the same on a gently curved bicubic patch of the paper surface's
+extent (heights within 0.4 over 4 x 5, written to a temporary file), where the flat
+bottom needs no large lead and its wide effective radius shows; ``--direction u`` cuts
+the passes along u.
 """
 from __future__ import annotations
 
@@ -45,31 +51,46 @@ R, L = 0.3, 3.0
 TOL, GOUGE = 0.01, 0.001
 
 
-def config(h, out, strategy="isoparametric"):
-    return {"name": f"paper-finish-{h:g}", "surface": str(SURFACE),
+#: The gentle surface's heights at its 4 x 4 control points (x across -2..2, y along 0..5).
+GENTLE_Z = [[0.0, 0.1, 0.15, 0.05], [0.1, 0.3, 0.35, 0.15], [0.05, 0.25, 0.4, 0.2],
+            [0.0, 0.1, 0.2, 0.1]]
+
+
+def gentle_surface(path) -> Path:
+    """Write the gentle bicubic patch (module docstring) to ``path``."""
+    xs, ys = np.linspace(-2, 2, 4), np.linspace(0, 5, 4)
+    cp = [[[float(x), float(y), GENTLE_Z[i][j]] for j, y in enumerate(ys)]
+          for i, x in enumerate(xs)]
+    Path(path).write_text(json.dumps({"name": "gentle", "type": "bezier", "degree": [3, 3],
+                                      "control_points": cp}))
+    return Path(path)
+
+
+def config(h, out, strategy="isoparametric", surface=SURFACE, direction="v"):
+    return {"name": f"paper-finish-{h:g}", "surface": str(surface),
             "cutter": {"radius": R, "length": L},
-            "operation": {"direction": "v", "stepover": {"scallop": h}, "cc_tolerance": 0.05,
+            "operation": {"direction": direction, "stepover": {"scallop": h}, "cc_tolerance": 0.05,
                           "strategy": strategy,
                           "tolerance": min(TOL, h), "gouge_tolerance": min(GOUGE, h)},
             "output": {"dir": str(out), "report": False}}
 
 
-def verify(apt, shape, out, tol):
+def verify(apt, shape, out, tol, surface=SURFACE):
     """``camkit verify`` on an APT file: its ``verify.json``."""
-    cmd = [sys.executable, "-m", "camkit", "verify", "--surface", str(SURFACE), "--apt", str(apt),
+    cmd = [sys.executable, "-m", "camkit", "verify", "--surface", str(surface), "--apt", str(apt),
            "--radius", str(R), "--length", str(L), "--cutter", shape, "--tolerance", str(tol),
            "--gouge-tolerance", str(GOUGE), "--out", str(out), "--quiet"]
     subprocess.run(cmd, check=False)
     return json.loads((Path(out) / "verify.json").read_text())
 
 
-def ocl_finish(h, out):
+def ocl_finish(h, out, surface=SURFACE):
     """3-axis ball-end parallel finishing by OpenCAMLib: ``(toolpath.apt, record)``."""
     from opencamlib import ocl
 
     from camkit.post.apt import write_apt
 
-    s = camkit.load_surface(SURFACE)
+    s = camkit.load_surface(surface)
     tess = s.tessellate(0.25 * GOUGE)
     stl = ocl.STLSurf()
     v = tess.vertices
@@ -117,6 +138,8 @@ def main(argv=None):
     ap.add_argument("--no-camkit", action="store_true")
     ap.add_argument("--no-ocl", action="store_true")
     ap.add_argument("--strategies", default="isoparametric,isoscallop")
+    ap.add_argument("--surface", choices=("paper", "gentle"), default="paper")
+    ap.add_argument("--direction", choices=("u", "v"), default="v")
     args = ap.parse_args(argv)
     print("| program | h | passes | CLs | path length | s | verify: max gouge | max left | "
           "left > tol | not machined | notes |")
@@ -124,22 +147,23 @@ def main(argv=None):
     for h in (float(x) for x in args.scallops.split(",")):
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
+            surface = SURFACE if args.surface == "paper" else gentle_surface(tmp / "gentle.json")
             for strategy in ([] if args.no_camkit else args.strategies.split(",")):
                 t = time.perf_counter()
-                res = camkit.run(config(h, tmp / strategy, strategy))
+                res = camkit.run(config(h, tmp / strategy, strategy, surface, args.direction))
                 dt = time.perf_counter() - t
                 f = res.summary["surface_finish"]
                 p = res.summary["passes"]
                 ver = verify(tmp / strategy / "toolpath.apt", "flat_end", tmp / f"v-{strategy}",
-                             min(TOL, h))
+                             min(TOL, h), surface)
                 _row(f"camkit 5-axis flat-end, {strategy}", h, f["passes"], sum(q["n_cl"] for q in p),
                      f["path_length"], dt, ver,
                      f" first guess {f['first_guess_passes']}, measured scallop "
                      f"{f['max_scallop']:.4g}, reached {100 * f['covered_fraction']:.0f} % |")
             if not args.no_ocl:
                 (tmp / "ocl").mkdir()
-                apt, rec = ocl_finish(h, tmp / "ocl")
-                ver = verify(apt, "ball", tmp / "v2", min(TOL, h))
+                apt, rec = ocl_finish(h, tmp / "ocl", surface)
+                ver = verify(apt, "ball", tmp / "v2", min(TOL, h), surface)
                 _row("OpenCAMLib 3-axis ball", h, rec["passes"], rec["cls"], rec["path_length"],
                      rec["seconds"], ver, f" step-over {rec['step']:.4g}, "
                      f"{rec['triangles']} triangles |")

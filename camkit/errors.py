@@ -51,16 +51,20 @@ class InfeasibleError(CamkitError):
 
     ``at_s``: where a pass is blocked, as the surface parameter along it (None when the
     error is not at one CC point); ``blocked``: the surface parameters of all its CC
-    points without a posture (None: only ``at_s`` is known). With ``on_infeasible: skip``
+    points without a posture, or of its poses that still fail when the verify-and-modify
+    loop gives up (None: only ``at_s`` is known); ``escape``: the tool cannot get to or
+    from an end of the pass (``blocked`` holds that end). With ``on_infeasible: skip``
     the pass is cut where it can be (:func:`camkit.pipeline._plan_one`).
     """
 
     exit_code = 3
 
-    def __init__(self, message: str, at_s: float | None = None, blocked=None):
+    def __init__(self, message: str, at_s: float | None = None, blocked=None,
+                 escape: bool = False):
         super().__init__(message)
         self.at_s = at_s
         self.blocked = blocked
+        self.escape = escape
 
 
 class DegenerateError(InfeasibleError):

@@ -77,6 +77,8 @@ OPERATION_DEFAULTS = {
     "smooth_postures": True,
     "verification": "sampled",
     "order": "oneway",
+    # a whole-surface finish joins the machined patches that meet smoothly into one surface
+    "join_patches": True,
     # passes planned at once on a local process pool; None: the machine's cores
     "workers": None,
 }

@@ -27,6 +27,7 @@ import numpy as np
 from camkit import __version__
 from camkit.cutter import FlatEndCutter, Holder
 from camkit.errors import DegenerateError, InfeasibleError, InputError
+from camkit.geometry.join import join, member_at, patch_blocks
 from camkit.geometry.surface import Surface
 from camkit.interrupt import worker_pool_options
 from camkit.io.pipeline_config import PipelineConfig, load_pipeline, pipeline_from_dict
@@ -98,10 +99,12 @@ class PassOutcome:
     machine : MachinePass or None
         The pass as the machine's blocks (``output.gcode``), verified as it moves.
     patch : str
-        The name of the patch it cuts.
+        The name of the surface it cuts (joined patches: their names joined by ``+``).
     ends : PassEnds or None
         Its checked approach and retract (:func:`camkit.toolpath.links.pass_ends`),
         chosen where it was planned; None: none is clear (the links report it).
+    members : tuple of str
+        The patches its CC points lie on, in cutting order (one, unless joined).
     """
 
     result: PassResult
@@ -113,6 +116,7 @@ class PassOutcome:
     machine: MachinePass | None = None
     patch: str = ""
     ends: PassEnds | None = None
+    members: tuple = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -230,8 +234,9 @@ class RunContext:
     interpolation : RationalInterpolation
     apt_tol : float
         The share of ``gouge_tolerance`` kept for the machine's linear interpolation.
-    patch : str or None
-        The patch of a multi-patch file it machines (None: the surface's one).
+    patch : str, tuple or None
+        What it machines: an item of :func:`machined_blocks` (a patch of a multi-patch
+        file, a block of joined patches; None: the file's one surface).
     certifier : Executor or None
         A helper process that computes the passes' certificates (``verification:
         sampled``) while this one checks the machine's path; None: in this process.
@@ -242,7 +247,7 @@ class RunContext:
     settings: PassSettings
     interpolation: RationalInterpolation
     apt_tol: float
-    patch: str | None = None
+    patch: str | tuple | None = None
     certifier: Executor | None = None
 
     @property
@@ -274,11 +279,39 @@ def machined_patches(config: PipelineConfig) -> list[str | None]:
     return list(config.operation.patches)
 
 
-def _obstacles(config: PipelineConfig, surface: Surface, cutter: FlatEndCutter, gouge: float):
-    """Fixtures and the part's other patches within the tool's reach of ``surface``."""
+def machined_blocks(config: PipelineConfig) -> list:
+    """The surfaces a run plans, in order: each a patch name of :func:`machined_patches`
+    (None: the file's one surface) or, for a whole-surface finish (``stepover``, no
+    ``region``, ``join_patches``), a block of patches that meet smoothly, joined into one
+    surface so that passes continue across their shared edges: a tuple of rows of names,
+    ``block[i][j]`` the patch over ``[i, i + 1] x [j, j + 1]`` of the joined parameters
+    (:func:`camkit.geometry.join.patch_blocks`)."""
+    names = machined_patches(config)
+    op = config.operation
+    if len(names) < 2 or op.stepover is None or op.region is not None or not op.join_patches:
+        return names
+    model = {s_.name: s_ for s_ in load_model(config.surface)}
+    blocks = patch_blocks([model[n] for n in names], op.direction)
+    return [b[0][0] if len(b) == 1 and len(b[0]) == 1 else tuple(tuple(r) for r in b)
+            for b in blocks]
+
+
+def _machined_surface(config: PipelineConfig, patch) -> tuple[Surface, set]:
+    """The surface of a :func:`machined_blocks` item and the names of its patches."""
+    if isinstance(patch, tuple):
+        model = {s_.name: s_ for s_ in load_model(config.surface)}
+        return join([[model[n] for n in row] for row in patch]), {n for row in patch for n in row}
+    surface = load_surface(config.surface, patch=patch or config.patch)
+    return surface, {surface.name}
+
+
+def _obstacles(config: PipelineConfig, surface: Surface, members: set, cutter: FlatEndCutter,
+               gouge: float):
+    """Fixtures and the part's other patches (not among ``members``) within the tool's
+    reach of ``surface``."""
     fixtures = load_fixtures(config.fixtures, source=str(config.source))
     model = load_model(config.surface)
-    others = [s_ for s_ in model if s_.name != surface.name]
+    others = [s_ for s_ in model if s_.name not in members]
     if len(model) == 1 or not others:
         return fixtures
     coarse = CLEARANCE_MESH_FRACTION * cutter.radius
@@ -289,14 +322,15 @@ def _obstacles(config: PipelineConfig, surface: Surface, cutter: FlatEndCutter, 
 
 
 def run_context(config: PipelineConfig, progress: bool = False,
-                stages: _Stages | None = None, patch: str | None = None) -> RunContext:
-    """Load the surface (``patch`` of a multi-patch file) of a validated config and build
+                stages: _Stages | None = None, patch=None) -> RunContext:
+    """Load the surface (``patch``: an item of :func:`machined_blocks`) of a validated
+    config and build
     its verifier (the part's other patches and the fixtures as obstacles) and pass
     settings."""
     stages = stages or _Stages()
     t = time.perf_counter()
     op = config.operation
-    surface = load_surface(config.surface, patch=patch or config.patch)
+    surface, members = _machined_surface(config, patch)
     if surface.units != config.units:
         raise InputError(f"surface units '{surface.units}' differ from the pipeline's "
                          f"'{config.units}'", source=str(config.source), key="units")
@@ -310,8 +344,8 @@ def run_context(config: PipelineConfig, progress: bool = False,
     stages.add("load", t)
     t = time.perf_counter()
     _say(progress, "tessellating the surface and building the collision scene"
-         + (f" (patch {patch})" if patch else ""))
-    obstacles = _obstacles(config, surface, cutter, op.gouge_tolerance)
+         + (f" (patch {surface.name})" if patch else ""))
+    obstacles = _obstacles(config, surface, members, cutter, op.gouge_tolerance)
     verifier = build_verifier(surface, cutter, limits, op.tool_side, obstacles)
     stages.add("scene", t)
     settings = PassSettings(op.cc_tolerance, OrientationRules.from_operation(op),
@@ -346,7 +380,7 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
     op, v = ctx.config.operation, ctx.verifier
     times = {"plan": 0.0, "post": 0.0}
     queue, pieces, skipped = [across], [], []
-    attempts = 0
+    attempts = escapes = 0
     while queue and attempts < MAX_PIECE_PLANS:
         shape = queue.pop(0)
         attempts += 1
@@ -355,8 +389,12 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
             piece = _plan_piece(ctx, curve, progress, times)
             if shape is not across:  # a piece beside an obstacle: can the tool get in and out?
                 why = _escape(ctx, piece)
-                if why is not None:
-                    raise InfeasibleError(f"pass {curve.label}: {why}")
+                if why is not None:  # the next piece leaves out the end it cannot get to
+                    ends = piece.result.cls.uv[[0, -1], 1 if op.direction == "v" else 0]
+                    end = ([ends[0]] if "approach" in why and "retract" not in why else
+                           [ends[1]] if "retract" in why and "approach" not in why else ends)
+                    raise InfeasibleError(f"pass {curve.label}: {why}", blocked=np.sort(end),
+                                          escape=True)
             pieces.append(piece)
             continue
         except InfeasibleError as e:
@@ -369,7 +407,10 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
                             "patch": ctx.surface.name, "reason": str(e),
                             "across": None if shape is None else shape.as_dict()})
             if not isinstance(e, DegenerateError):
-                queue += _pieces(curve, e, v.cutter.radius)
+                # an end the tool cannot get to: left out by twice as much each time
+                grow = 2.0 ** escapes if e.escape else 1.0
+                escapes += bool(e.escape)
+                queue += _pieces(curve, e, v.cutter.radius, grow)
     run = 1 if op.direction == "v" else 0   # cutting order: along the running parameter
     return sorted(pieces, key=lambda o: o.result.cls.uv[0, run], reverse=bool(reverse)), \
         skipped, times
@@ -405,10 +446,10 @@ def _escape(ctx: RunContext, o: PassOutcome):
                   ends=o.ends)
 
 
-def _pieces(curve: PassCurve, e: InfeasibleError, radius):
+def _pieces(curve: PassCurve, e: InfeasibleError, radius, grow=1.0):
     """The shapes (:class:`AcrossCurve` with a ``span``) of the parts of a blocked pass
-    that may still be cut: the pass without ``BLOCK_GAP_RADII`` radii either side of
-    each blocked CC point, each part at least ``MIN_PIECE_RADII`` radii long."""
+    that may still be cut: the pass without ``grow * BLOCK_GAP_RADII`` radii either side
+    of each blocked CC point, each part at least ``MIN_PIECE_RADII`` radii long."""
     lo, hi = sorted(map(float, curve.surface_parameter(np.array(curve.domain))))
     blocked = e.blocked if e.blocked is not None else ([] if e.at_s is None else [e.at_s])
     if len(blocked) == 0:
@@ -416,7 +457,7 @@ def _pieces(curve: PassCurve, e: InfeasibleError, radius):
     sb = np.sort(np.asarray(blocked, dtype=float))
     w = curve.surface_parameter(sb)   # the map s <-> w is its own inverse
     speed = np.linalg.norm(curve.derivatives(np.clip(w, *curve.domain), order=1)[1], axis=1)
-    gap = BLOCK_GAP_RADII * radius / np.maximum(speed, np.finfo(float).tiny)
+    gap = grow * BLOCK_GAP_RADII * radius / np.maximum(speed, np.finfo(float).tiny)
     starts = np.concatenate([[lo], sb + gap])
     ends = np.concatenate([sb - gap, [hi]])
     base = curve.across or AcrossCurve.constant(curve.at, curve.surface_domain, 1)
@@ -467,8 +508,10 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
         res = replace(res, certificate=res.certificate.result())
         _say(progress, f"pass {curve.label}: " + certificate_line(res.certificate))
     times["post"] += time.perf_counter() - t
+    members = ((ctx.surface.name,) if not isinstance(ctx.patch, tuple) else
+               tuple(member_at(ctx.patch, res.cls.uv)))
     return PassOutcome(res, x, tips, axes, apt_check, band.fcl_swept_bottom, mp,
-                       ctx.surface.name, ends)
+                       ctx.surface.name, ends, members)
 
 
 #: Per worker process: the contexts of the config it planned last, by patch (FCL objects
@@ -544,7 +587,7 @@ def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
     Plan
     """
     stages = _Stages()
-    patches = machined_patches(config)
+    patches = machined_blocks(config)
     op = config.operation
     jobs = len(op.passes) * len(patches)
     workers = min(op.workers or os.cpu_count() or 1, max(jobs, 2 if op.stepover else 1))
@@ -572,7 +615,7 @@ def _plan_passes(ctx: RunContext, executor, progress, stages: _Stages, passes, s
     """Plan the passes ``passes`` (``(at, reverse)`` each; ``shapes[at]`` the
     :class:`AcrossCurve` of a curved one): ``(outcomes, skipped)`` in their order."""
     config, op = ctx.config, ctx.config.operation
-    where = f"patch {ctx.patch}, " if ctx.patch else ""
+    where = f"patch {ctx.surface.name}, " if ctx.patch else ""
     shapes = shapes or {}
 
     def across(at):
@@ -665,6 +708,26 @@ def _strip_passes(ka, kb, klast, planned, shapes):
     return [o.result for k in keys for o in planned[k]]
 
 
+@dataclass(frozen=True)
+class _Cut:
+    """What a strip's measure needs of a planned pass (less to send to a worker)."""
+
+    cls: object
+    motion: object
+
+
+def _measure_strips(ctx: RunContext, executor, pairs, cuts, shapes):
+    """:func:`~camkit.toolpath.finish.strip_scallop` of each pair ``(ka, kb)`` of pass
+    keys with the passes ``cuts`` of each, as tasks of ``executor`` when there is one
+    and more than one strip (in this process the workers would wait meanwhile)."""
+    op, v = ctx.config.operation, ctx.verifier
+    args = [(ctx.surface, op.direction, v.side, v.cutter.radius, shapes[ka[0]], shapes[kb[0]],
+             [_Cut(r.cls, r.motion) for r in c]) for (ka, kb), c in zip(pairs, cuts, strict=True)]
+    if executor is None or len(args) < 2:
+        return [strip_scallop(*a) for a in args]
+    return [f.result() for f in [executor.submit(strip_scallop, *a) for a in args]]
+
+
 def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     """Passes for ``stepover: {scallop: h}``: the first guess of
     :func:`camkit.toolpath.finish.initial_passes` (``isoparametric``) or the iso-scallop
@@ -685,7 +748,7 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     lo, hi = region[0 if op.direction == "v" else 1]
     span = hi - lo
     along = np.linspace(*region[1 if op.direction == "v" else 0], ALONG_GAP_SAMPLES)
-    where = f" on patch {ctx.patch}" if ctx.patch else ""
+    where = f" on patch {ctx.surface.name}" if ctx.patch else ""
     if op.strategy == "isoscallop":
         shapes, planned, skipped = _scallop_sequence(ctx, executor, progress, stages, region)
         _say(progress, f"stepover{where}: {len(shapes)} iso-scallop passes for scallop {h:g}")
@@ -715,12 +778,13 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
             skipped += sk
             blocked.update(s_["at"] for s_ in sk)
         inserts = []
-        for ka, kb in zip(wanted[:-1], wanted[1:], strict=True):
+        pairs = list(zip(wanted[:-1], wanted[1:], strict=True))
+        new_pairs = [pr for pr in pairs if pr not in measured]
+        measured.update(zip(new_pairs, _measure_strips(ctx, executor, new_pairs, [
+            _strip_passes(ka, kb, wanted[-1], planned, shapes) for ka, kb in new_pairs],
+            shapes), strict=True))
+        for ka, kb in pairs:
             sa, sb = shapes[ka[0]], shapes[kb[0]]
-            if (ka, kb) not in measured:
-                measured[ka, kb] = strip_scallop(
-                    ctx.surface, op.direction, v.side, v.cutter.radius, sa, sb,
-                    _strip_passes(ka, kb, wanted[-1], planned, shapes))
             wide = _gap(sa, sb, along) > MIN_PASS_GAP * span
             st = measured[ka, kb]
             whole = st.reached >= st.points * (1.0 - AREA_REL)
@@ -864,7 +928,8 @@ def _pass_summary(o: PassOutcome):
     r, c, a = o.result, o.result.check, o.apt_check
     cls = r.cls
     return {
-        "patch": o.patch, "direction": r.direction, "at": r.at, "reverse": bool(r.reverse),
+        "patch": o.patch, "patches": list(o.members), "direction": r.direction, "at": r.at,
+        "reverse": bool(r.reverse),
         "across": None if r.across is None else r.across.as_dict(),
         "n_cl": int(len(cls)),
         "n_modifications": r.n_modifications, "max_gouge": c.max_gouge,

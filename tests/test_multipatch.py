@@ -84,12 +84,14 @@ def test_other_patches_mesh_lies_within_the_gouge_limit_below_them():
 
 @pytest.mark.slow
 def test_the_teapot_upper_body_is_finished_where_it_can_be(tmp_path):
-    """Two patches of the upper body, on the handle's side, finished at h = 0.02: every
+    """Two patches of the upper body, on the handle's side, finished at h = 0.02, each on
+    its own (``join_patches: false``): every
     pass within the tolerances, no obstacle touched, the strips beside the handle's root
     reported as not reached with the handle named, all else covered within h; the
     independent rays find no design point of any teapot patch cut deeper than the gouge
     tolerance; one report per patch and an index."""
-    res = camkit.run(teapot_config(tmp_path / "out", ["body_upper_1", "body_upper_2"]))
+    res = camkit.run(teapot_config(tmp_path / "out", ["body_upper_1", "body_upper_2"],
+                                   join_patches=False))
     s = res.summary
     fin = s["surface_finish"]
     assert [p["patch"] for p in fin["patches"]] == ["body_upper_1", "body_upper_2"]

@@ -152,3 +152,23 @@ def test_stepover_with_passes_is_an_error(tmp_path):
     with pytest.raises(InputError, match=r"operation\.region\.u.*outside the surface's u domain"):
         camkit.run({**base, "operation": {"stepover": {"scallop": 0.01}, "region": {"u": [0.5, 1.5]}}},
                    write=False)
+
+
+def test_strips_measured_as_tasks_of_a_pool_are_those_measured_here(tmp_path):
+    """A finish measures its strips in the workers that plan its passes (in this process
+    the workers would wait meanwhile): the same numbers either way."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from camkit.pipeline import _measure_strips, run_context
+    res = _planned(tmp_path, PLANE, (0.3, 0.4, 0.5))
+    ctx = run_context(res.config)
+    keys = [(float(o.result.at), False) for o in res.passes]
+    pairs = list(zip(keys[:-1], keys[1:], strict=True))
+    cuts = [[a.result, b.result] for a, b in zip(res.passes[:-1], res.passes[1:], strict=True)]
+    shapes = {k[0]: k[0] for k in keys}
+    here = _measure_strips(ctx, None, pairs, cuts, shapes)
+    with ProcessPoolExecutor(2) as ex:
+        there = _measure_strips(ctx, ex, pairs, cuts, shapes)
+    assert len(here) == 2 and all(0 < s.scallop < 0.05 for s in here)
+    for a, b in zip(here, there, strict=True):
+        assert a.scallop == b.scallop and np.array_equal(a.left, b.left)

@@ -27,7 +27,9 @@ Keys (``*`` = required)::
                     oneway|zigzag (zigzag: every second pass cut the other way);
                     workers int in [1, 1024] (default: the machine's cores; 1 plans
                     in this process); patches: names in a multi-patch file (default
-                    the surface's #patch, else all)
+                    the surface's #patch, else all); join_patches bool (with
+                    stepover and no region: patches that meet smoothly are finished as
+                    one surface, passes continuing across their shared edges)
     output:         dir (relative to the pipeline file; default out/<name>);
                     report bool; feedrate > 0; rapid_clearance > 0 (model units);
                     gcode linuxcnc|linuxcnc-tcp|fanuc-tcp (needs machine) and
@@ -105,7 +107,7 @@ OPERATION_KEYS = ("strategy", "direction", "passes", "cc_tolerance", "tolerance"
                   "tilt_step", "tool_side", "orientation", "max_iterations",
                   "samples_per_segment", "on_infeasible", "end_condition",
                   "smooth_postures", "verification", "workers", "stepover", "region",
-                  "order", "patches")
+                  "order", "patches", "join_patches")
 OUTPUT_KEYS = ("dir", "report", "feedrate", "rapid_clearance", "gcode", "spindle_speed")
 
 
@@ -168,6 +170,9 @@ class OperationSpec:
     #: patches of a multi-patch surface file to machine (empty: the ``#patch`` of
     #: ``surface``, else all of them); names are checked against the file by the pipeline
     patches: tuple[str, ...] = ()
+    #: with ``stepover`` and no ``region``: machined patches that meet smoothly are joined
+    #: into one surface (:mod:`camkit.geometry.join`), so passes continue across edges
+    join_patches: bool = OPERATION_DEFAULTS["join_patches"]
     workers: int | None = OPERATION_DEFAULTS["workers"]
 
 
@@ -350,7 +355,8 @@ def _operation(ctx: Ctx, data) -> OperationSpec:
         order=pick("order", ORDERS),
         workers=(None if d.get("workers") is None else
                  ctx.integer(d, sec, "workers", 1, low=1, high=MAX_WORKERS)),
-        stepover=_stepover(ctx, d), region=_region(ctx, d), patches=_patch_names(ctx, d))
+        stepover=_stepover(ctx, d), region=_region(ctx, d), patches=_patch_names(ctx, d),
+        join_patches=ctx.boolean(d, sec, "join_patches", _OP["join_patches"]))
 
 
 def _patch_names(ctx: Ctx, d: dict) -> tuple[str, ...]:

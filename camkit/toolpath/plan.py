@@ -195,6 +195,26 @@ def _infeasible(curve, w, ori: Orientation, idx, rules: OrientationRules, verifi
         f"posture {what}", at_s=float(curve.surface_parameter(w[idx])))
 
 
+#: Where a pass is blocked, the postures are searched again at points this many cutter
+#: radii apart along it (by arc length), so that every blocked stretch is found at once
+#: (the pieces of the pass are then cut beside all of them, not one CC point at a time).
+BLOCK_PROBE_RADII = 0.25
+#: Chords of the arc-length table of that probe.
+BLOCK_PROBE_CHORDS = 512
+
+
+def _blocked(curve: PassCurve, w_bad, verifier: Verifier, accept, rules: OrientationRules):
+    """The running surface parameters (sorted) of the CC points ``w_bad`` without a
+    posture and of every probe point without one, ``BLOCK_PROBE_RADII`` radii apart."""
+    t = np.linspace(*curve.domain, BLOCK_PROBE_CHORDS + 1)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve.points(t), axis=0),
+                                                          axis=1))])
+    n = max(2, int(np.ceil(arc[-1] / (BLOCK_PROBE_RADII * verifier.cutter.radius))) + 1)
+    probe = np.interp(np.linspace(0.0, arc[-1], n), arc, t)
+    ok = orient(curve, probe, verifier, accept, rules).feasible
+    return np.sort(curve.surface_parameter(np.concatenate([w_bad, probe[~ok]])))
+
+
 def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
               interpolation: Interpolation | None = None,
               progress: Callable[[str], None] | None = None,
@@ -238,7 +258,7 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
     initial_w, g0, c0 = w.copy(), ori.default_gouge, ori.default_collision
     if settings.correct and not ori.feasible.all():
         e = _infeasible(curve, w, ori, int(np.flatnonzero(~ori.feasible)[0]), rules, verifier)
-        e.blocked = np.sort(curve.surface_parameter(w[~ori.feasible]))
+        e.blocked = _blocked(curve, w[~ori.feasible], verifier, accept, rules)
         raise e
     cls = PassCLs.at(curve, w, ori.lead, ori.tilt, ori.poses)
     if settings.correct and settings.smooth:
@@ -270,11 +290,15 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         if decided:
             break
         if it == settings.max_iterations:
-            raise InfeasibleError(
+            e = InfeasibleError(
                 f"pass {curve.label}: the verify-and-modify loop did not "
                 f"converge in max_iterations={settings.max_iterations}: "
                 + (_worst(curve, check, path, verifier) if not check.ok
                    else certificate_line(certificate)))
+            if pf.any():  # where the poses still fail: the stretches a piece must leave out
+                cc, seed = interpolation.contacts(path, check.x[pf], cls, radius)
+                e.blocked = np.sort(curve.surface_parameter(curve.closest_parameter(cc, seed)))
+            raise e
         if check.ok:  # sampled checks pass, the certificate does not: refine where it fails
             new_w = _at_motion(curve, interpolation, path, cls, radius,
                                np.array([certificate.worst_x]))

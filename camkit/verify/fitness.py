@@ -62,6 +62,15 @@ def swept_deviation(motion, radius, points, normals, x_seed):
     # a point whose step is below STEP_TOL (of s, of the domain, of the radius) stops
     scale = np.array([1.0, hi - lo, max(1.0, radius)]) * STEP_TOL
     act = np.arange(len(p))
+    # a step from a poor seed may send s (the circle's parameter, unbounded) far out, where
+    # its powers overflow: such a point ends unconverged (nan), which is its answer
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _intersect(motion, sw, radius, p, n, x, s, h, act, scale)
+
+
+def _intersect(motion, sw, radius, p, n, x, s, h, act, scale):
+    """The Newton iteration of :func:`swept_deviation` (arrays updated in place)."""
+    lo, hi = motion.domain
     for _ in range(NEWTON_ITERATIONS):
         if act.size == 0:
             break
