@@ -350,7 +350,8 @@ def run_context(config: PipelineConfig, progress: bool = False,
     stages.add("scene", t)
     settings = PassSettings(op.cc_tolerance, OrientationRules.from_operation(op),
                             op.max_iterations, op.samples_per_segment,
-                            smooth=op.smooth_postures, verification=op.verification)
+                            smooth=op.smooth_postures, verification=op.verification,
+                            probe_blocked=op.on_infeasible == "skip")
     interpolation = RationalInterpolation(op.end_condition, confirm_tolerance=apt_tol)
     return RunContext(config, verifier, settings, interpolation, apt_tol, patch)
 

@@ -70,6 +70,11 @@ class PassSettings:
         must also be certified (:meth:`Verifier.certify`), and where it is not, the
         witness (or the worst undecided place) becomes a supplementary CC point. The
         certificate is computed for the final motion either way.
+    probe_blocked : bool
+        A pass blocked at some CC points searches postures along the whole pass
+        (``BLOCK_PROBE_RADII`` apart) to report every blocked stretch in
+        :attr:`InfeasibleError.blocked`; for a caller that cuts the pass where it can
+        (``on_infeasible: skip``), else only the CC points are reported.
     """
 
     cc_tolerance: float
@@ -79,6 +84,7 @@ class PassSettings:
     correct: bool = True
     smooth: bool = OPERATION_DEFAULTS["smooth_postures"]
     verification: str = OPERATION_DEFAULTS["verification"]
+    probe_blocked: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -198,7 +204,7 @@ def _infeasible(curve, w, ori: Orientation, idx, rules: OrientationRules, verifi
 #: Where a pass is blocked, the postures are searched again at points this many cutter
 #: radii apart along it (by arc length), so that every blocked stretch is found at once
 #: (the pieces of the pass are then cut beside all of them, not one CC point at a time).
-BLOCK_PROBE_RADII = 0.25
+BLOCK_PROBE_RADII = 0.5
 #: Chords of the arc-length table of that probe.
 BLOCK_PROBE_CHORDS = 512
 
@@ -258,7 +264,9 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
     initial_w, g0, c0 = w.copy(), ori.default_gouge, ori.default_collision
     if settings.correct and not ori.feasible.all():
         e = _infeasible(curve, w, ori, int(np.flatnonzero(~ori.feasible)[0]), rules, verifier)
-        e.blocked = _blocked(curve, w[~ori.feasible], verifier, accept, rules)
+        e.blocked = (_blocked(curve, w[~ori.feasible], verifier, accept, rules)
+                     if settings.probe_blocked else
+                     np.sort(curve.surface_parameter(w[~ori.feasible])))
         raise e
     cls = PassCLs.at(curve, w, ori.lead, ori.tilt, ori.poses)
     if settings.correct and settings.smooth:
