@@ -300,7 +300,10 @@ def _machined_surface(config: PipelineConfig, patch) -> tuple[Surface, set]:
     """The surface of a :func:`machined_blocks` item and the names of its patches."""
     if isinstance(patch, tuple):
         model = {s_.name: s_ for s_ in load_model(config.surface)}
-        return join([[model[n] for n in row] for row in patch]), {n for row in patch for n in row}
+        surface = join([[model[n] for n in row] for row in patch])
+        if surface.name in model:   # a patch of the file is called so: the join is apart
+            surface = replace(surface, name=surface.name + " (joined)")
+        return surface, {n for row in patch for n in row}
     surface = load_surface(config.surface, patch=patch or config.patch)
     return surface, {surface.name}
 
@@ -375,15 +378,25 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
     parts beyond ``BLOCK_GAP_RADII`` radii either side of each blocked CC point become
     pieces of the pass (its curve's ``span``, :func:`_pieces`), planned in turn (pieces
     shorter than ``MIN_PIECE_RADII`` radii are not cut, ``MAX_PIECE_PLANS`` attempts at
-    most), each kept only if the tool can get in and out (:func:`_escape`); ``skipped``
-    has a record for each blocked attempt (``reason``, ``across`` with its ``span``).
+    most), each kept only if the tool can get in and out (:func:`_escape`; a piece whose
+    end it cannot get to is planned again without that end, ``BLOCK_GAP_RADII`` radii
+    shorter the first time and twice as much each next time); ``skipped`` has a record
+    for each blocked attempt (``reason``, ``across`` with its ``span``) and for each
+    piece left unplanned when the attempts run out.
     """
     op, v = ctx.config.operation, ctx.verifier
     times = {"plan": 0.0, "post": 0.0}
-    queue, pieces, skipped = [across], [], []
-    attempts = escapes = 0
+    # each shape with how often its own end could not be got to before (its lineage's)
+    queue, pieces, skipped = [(across, 0)], [], []
+    attempts = 0
+
+    def record(shape, reason):
+        skipped.append({"direction": op.direction, "at": float(at), "reverse": bool(reverse),
+                        "patch": ctx.surface.name, "reason": reason,
+                        "across": None if shape is None else shape.as_dict()})
+
     while queue and attempts < MAX_PIECE_PLANS:
-        shape = queue.pop(0)
+        shape, escapes = queue.pop(0)
         attempts += 1
         curve = PassCurve(ctx.surface, op.direction, float(at), v.side, bool(reverse), shape)
         try:
@@ -404,14 +417,16 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
             if op.on_infeasible != "skip" and not (op.stepover and isinstance(e, DegenerateError)):
                 raise
             _say(progress, f"skipped: {e}")
-            skipped.append({"direction": op.direction, "at": float(at), "reverse": bool(reverse),
-                            "patch": ctx.surface.name, "reason": str(e),
-                            "across": None if shape is None else shape.as_dict()})
+            record(shape, str(e))
             if not isinstance(e, DegenerateError):
                 # an end the tool cannot get to: left out by twice as much each time
                 grow = 2.0 ** escapes if e.escape else 1.0
-                escapes += bool(e.escape)
-                queue += _pieces(curve, e, v.cutter.radius, grow)
+                queue += [(c, escapes + 1 if e.escape else 0)
+                          for c in _pieces(curve, e, v.cutter.radius, grow)]
+    last = skipped[-1]["reason"] if skipped else ""
+    for shape, _ in queue:   # attempts used up: what is left is reported, not lost
+        record(shape, f"pass {op.direction}={float(at):g}: a piece not planned, "
+                      f"{MAX_PIECE_PLANS} attempts used up; the last blocked: {last}")
     run = 1 if op.direction == "v" else 0   # cutting order: along the running parameter
     return sorted(pieces, key=lambda o: o.result.cls.uv[0, run], reverse=bool(reverse)), \
         skipped, times

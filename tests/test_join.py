@@ -178,3 +178,57 @@ def test_passes_run_on_across_the_shared_edge_of_a_split_patch(tmp_path):
         for t, a in poses:
             worst = max(worst, float(ind.overcut(pts, nrm, t, a, 0.3, 3.0).max()))
     assert worst <= gouge + 1e-6, worst
+
+
+def _plane_bspline(x0, spans, name, lift=None):
+    """A flat clamped bicubic B-spline over ``[x0, x0 + 1] x [0, 1]`` with ``spans`` knot
+    spans along v; ``lift``: ``(i, j, dz)`` raises one control point."""
+    nu, nv = 4, spans + 3
+    x, y = np.meshgrid(np.linspace(x0, x0 + 1, nu), np.linspace(0, 1, nv), indexing="ij")
+    cp = np.stack([x, y, np.zeros_like(x)], -1)
+    if lift is not None:
+        cp[lift[0], lift[1], 2] += lift[2]
+    kv = np.r_[np.zeros(4), np.arange(1, spans) / spans, np.ones(4)]
+    return Surface(name, (3, 3), cp, np.ones((nu, nv)), np.r_[np.zeros(4), np.ones(4)], kv)
+
+
+def test_a_crease_within_one_knot_span_of_a_long_edge_stops_the_join():
+    """The normals are compared in every knot span of the shared edge: a bump next to
+    the edge over 4 of 100 spans (v in [0.07, 0.11], between the points 1/16 apart that
+    a uniform sampling would see) tilts the normal there by more than the angle."""
+    a = _plane_bspline(0.0, 100, "a")
+    assert joins(a, _plane_bspline(1.0, 100, "b"), "u")
+    b = _plane_bspline(1.0, 100, "b", lift=(1, 10, 0.01))
+
+    def angle(t):   # independent: the angle between the two sides' normals on the edge
+        na, nb = a.normal(np.ones_like(t), t), b.normal(np.zeros_like(t), t)
+        return np.degrees(np.arccos(np.clip(np.sum(na * nb, 1), -1, 1)))
+
+    assert angle(np.linspace(0, 1, 4001)).max() > 2 * JOIN_ANGLE_DEG
+    assert angle(np.linspace(0, 1, 17)).max() < 1e-6
+    assert not joins(a, b, "u")
+
+
+def test_rational_neighbours_with_scaled_weights_or_other_units_are_not_joined():
+    """Scaling a patch's weights keeps its shape, so only equal edge weights may share a
+    joined net (it keeps each member's weights); a patch in other units is another part."""
+    cp, w = wavy_rational()
+    (cl, wl), (cr, wr) = split_u(cp, w)
+    a, b = bezier(cl, wl, "a"), bezier(cr, wr, "b")
+    b2 = Surface("b", b.degree, b.control_points, 2.0 * b.weights, b.knots_u, b.knots_v, "nurbs")
+    uv = np.random.default_rng(2).random((200, 2))
+    assert np.abs(b2.evaluate(*uv.T) - b.evaluate(*uv.T)).max() < 1e-13    # the same shape
+    assert joins(a, b, "u") and not joins(a, b2, "u")
+    inch = Surface("b", b.degree, b.control_points, b.weights, b.knots_u, b.knots_v, "nurbs",
+                   units="inch")
+    assert not joins(a, inch, "u")
+
+
+def test_a_long_joined_name_stays_short():
+    x = np.linspace(0, 1, 2)
+    patches = [bezier(np.stack([*np.meshgrid(x + k, x, indexing="ij"), np.zeros((2, 2))], -1),
+                      name=f"patch_with_a_long_name_{k:02d}") for k in range(12)]
+    blocks = patch_blocks(patches, "u")
+    assert len(blocks) == 1 and len(blocks[0]) == 12
+    s = join([[p] for p in patches])
+    assert s.name == "patch_with_a_long_name_00+10 more+patch_with_a_long_name_11"

@@ -9,6 +9,7 @@ every teapot patch within reach, and of the obstacle meshes against the patches 
 stand for.
 """
 import json
+import re
 from pathlib import Path
 
 import independent as ind
@@ -100,7 +101,10 @@ def test_the_teapot_upper_body_is_finished_where_it_can_be(tmp_path):
                and p["max_obstacle_contact"] == 0.0 for p in s["passes"])
     for p in fin["patches"]:
         assert 0.8 < p["covered_fraction"] < 1.0
-        assert p["unreached"] and all("handle" in b for b in p["unreached"]["because"])
+        # why: the handle (or, for a piece beside it, a neighbour the retract meets)
+        because = p["unreached"]["because"] if p["unreached"] else []
+        assert any("handle" in b for b in because)
+        assert all(re.search(r"\(patch (handle|body_upper)_\d\)", b) for b in because), because
     # what is reached between passes is within h (the edge strips beside the handle are
     # partly reached: their scallop is what it is, and is reported)
     assert fin["covered_fraction"] < 1.0 and fin["unreached"]

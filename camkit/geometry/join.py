@@ -2,11 +2,12 @@
 across their shared edge instead of stopping at it.
 
 Two patches *join* along ``u`` when the first's ``u = u1`` edge is the second's ``u = u0``
-edge with the same parametrisation: the same control points and weights along it (within
-``JOIN_POINT_TOL`` of the model's size), the same degree and knots along the edge; and
-when the part is smooth there, the two normals at every one of ``JOIN_SAMPLES`` edge
-points within ``JOIN_ANGLE_DEG`` (a crease stops a pass: the flat bottom's posture would
-have to jump). Likewise along ``v``.
+edge with the same parametrisation: the same control points (within ``JOIN_POINT_TOL`` of
+the model's size) and the same weights (equal, not only proportional: the joined net keeps
+every member's weights as they are) along it, the same degree, knots and units; and when
+the part is smooth there, the two normals at ``JOIN_SAMPLES_PER_SPAN`` points of every
+knot span of the edge within ``JOIN_ANGLE_DEG`` (a crease stops a pass: the flat bottom's
+posture would have to jump). Likewise along ``v``.
 
 A rectangular block of patches joined along both parameters is exactly one clamped
 B-spline surface (:func:`join`): the nets are concatenated, the shared rows once, and each
@@ -26,15 +27,20 @@ import numpy as np
 
 from camkit.geometry.surface import Surface
 
-__all__ = ["JOIN_ANGLE_DEG", "JOIN_POINT_TOL", "JOIN_SAMPLES", "joins", "join", "member_at",
+__all__ = ["JOIN_ANGLE_DEG", "JOIN_POINT_TOL", "JOIN_SAMPLES_PER_SPAN", "joins", "join", "member_at",
            "patch_blocks"]
 
 #: Control points of two edges this close, relative to the larger patch's size, are one edge.
 JOIN_POINT_TOL = 1e-9
 #: Normals across a shared edge within this angle (degrees): the part is smooth there.
 JOIN_ANGLE_DEG = 0.5
-#: Edge points at which the normals of both sides are compared.
-JOIN_SAMPLES = 17
+#: Edge points per knot span of the edge at which the normals of both sides are compared.
+JOIN_SAMPLES_PER_SPAN = 9
+#: Relative difference of two edges' weights under which they are the same.
+JOIN_WEIGHT_TOL = 1e-12
+#: A joined surface's name longer than this (characters) names its first and last patch
+#: and the count between (it names report directories: file names stay short).
+MAX_JOINED_NAME = 120
 #: Separator of the member names in a joined surface's name.
 JOIN_SEPARATOR = "+"
 
@@ -54,7 +60,8 @@ def joins(a: Surface, b: Surface, axis: str) -> bool:
     same parametrisation, and the part smooth across it (module docstring)."""
     ax = 0 if axis == "u" else 1
     other = 1 - ax
-    if a.degree != b.degree or a.control_points.shape[other] != b.control_points.shape[other]:
+    if (a.degree != b.degree or a.units != b.units
+            or a.control_points.shape[other] != b.control_points.shape[other]):
         return False
     ea = np.take(a.control_points, -1, axis=ax)
     eb = np.take(b.control_points, 0, axis=ax)
@@ -64,13 +71,16 @@ def joins(a: Surface, b: Surface, axis: str) -> bool:
     ka = _unit((a.knots_u, a.knots_v)[other], a.degree[other])
     kb = _unit((b.knots_u, b.knots_v)[other], b.degree[other])
     wa, wb = np.take(a.weights, -1, axis=ax), np.take(b.weights, 0, axis=ax)
-    if np.abs(ka - kb).max() > 1e-12 or np.abs(wa / wa[0] - wb / wb[0]).max() > 1e-12:
+    if np.abs(ka - kb).max() > 1e-12 or np.abs(wa - wb).max() > JOIN_WEIGHT_TOL * wa.max():
         return False
     (a0, a1), (b0, b1) = a.domain[other], b.domain[other]
-    t = np.linspace(0.0, 1.0, JOIN_SAMPLES)
+    breaks = np.unique(ka)
+    f = np.linspace(0.0, 1.0, JOIN_SAMPLES_PER_SPAN)
+    t = np.unique(np.concatenate([lo + f * (hi - lo) for lo, hi in zip(breaks[:-1], breaks[1:],
+                                                                      strict=True)]))
     ta, tb = a0 + t * (a1 - a0), b0 + t * (b1 - b0)
-    at_a = np.full(JOIN_SAMPLES, a.domain[ax][1])
-    at_b = np.full(JOIN_SAMPLES, b.domain[ax][0])
+    at_a = np.full(len(t), a.domain[ax][1])
+    at_b = np.full(len(t), b.domain[ax][0])
     na = a.normal(at_a, ta) if ax == 0 else a.normal(ta, at_a)
     nb = b.normal(at_b, tb) if ax == 0 else b.normal(tb, at_b)
     cos = np.clip(np.sum(na * nb, axis=-1), -1.0, 1.0)
@@ -101,7 +111,8 @@ def join(grid) -> Surface:
     -------
     Surface
         Domain ``[0, len(grid)] x [0, len(grid[0])]``; named by its members' names in
-        row order joined by ``JOIN_SEPARATOR``; a single patch is returned as it is.
+        row order joined by ``JOIN_SEPARATOR`` (longer than ``MAX_JOINED_NAME``: the first,
+        the count between, the last); a single patch is returned as it is.
 
     Raises
     ------
@@ -127,7 +138,10 @@ def join(grid) -> Surface:
     ku = _joined_knots([r[0].knots_u for r in grid], p)
     kv = _joined_knots([s.knots_v for s in grid[0]], q)
     rational = any(s.is_rational for r in grid for s in r)
-    name = JOIN_SEPARATOR.join(s.name for r in grid for s in r)
+    names = [s.name for r in grid for s in r]
+    name = JOIN_SEPARATOR.join(names)
+    if len(name) > MAX_JOINED_NAME:
+        name = f"{names[0]}{JOIN_SEPARATOR}{len(names) - 2} more{JOIN_SEPARATOR}{names[-1]}"
     return Surface(name, (p, q), cp, w, ku, kv, kind="nurbs" if rational else "bspline",
                    units=first.units)
 
