@@ -27,7 +27,7 @@ import numpy as np
 from camkit import __version__
 from camkit.cutter import FlatEndCutter, Holder
 from camkit.errors import DegenerateError, InfeasibleError, InputError
-from camkit.geometry.join import join, member_at, patch_blocks
+from camkit.geometry.join import join, joined_name, member_at, patch_blocks
 from camkit.geometry.surface import Surface
 from camkit.interrupt import worker_pool_options
 from camkit.io.pipeline_config import PipelineConfig, load_pipeline, pipeline_from_dict
@@ -296,14 +296,28 @@ def machined_blocks(config: PipelineConfig) -> list:
             for b in blocks]
 
 
+def _block_name(config: PipelineConfig, block, model) -> str:
+    """A joined block's name (:func:`camkit.geometry.join.joined_name`), made unique
+    among the file's patches and the run's other blocks by `` (joined k)``, ``k`` the
+    block's place in :func:`machined_blocks`."""
+    blocks = machined_blocks(config)
+    names = [b if not isinstance(b, tuple) else joined_name([n for r in b for n in r])
+             for b in blocks]
+    k = blocks.index(block)
+    name = names[k]
+    taken = set(model) | {n for i, n in enumerate(names) if i != k}
+    while name in taken:
+        name = f"{names[k]} (joined {k})" if name == names[k] else name + " (joined)"
+    return name
+
+
 def _machined_surface(config: PipelineConfig, patch) -> tuple[Surface, set]:
     """The surface of a :func:`machined_blocks` item and the names of its patches."""
     if isinstance(patch, tuple):
         model = {s_.name: s_ for s_ in load_model(config.surface)}
         surface = join([[model[n] for n in row] for row in patch])
-        if surface.name in model:   # a patch of the file is called so: the join is apart
-            surface = replace(surface, name=surface.name + " (joined)")
-        return surface, {n for row in patch for n in row}
+        return (replace(surface, name=_block_name(config, patch, model)),
+                {n for row in patch for n in row})
     surface = load_surface(config.surface, patch=patch or config.patch)
     return surface, {surface.name}
 
@@ -421,7 +435,7 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
             if not isinstance(e, DegenerateError):
                 # an end the tool cannot get to: left out by twice as much each time
                 grow = 2.0 ** escapes if e.escape else 1.0
-                queue += [(c, escapes + 1 if e.escape else 0)
+                queue += [(c, escapes + 1 if e.escape else escapes)
                           for c in _pieces(curve, e, v.cutter.radius, grow)]
     last = skipped[-1]["reason"] if skipped else ""
     for shape, _ in queue:   # attempts used up: what is left is reported, not lost

@@ -149,8 +149,9 @@ def test_passes_run_on_across_the_shared_edge_of_a_split_patch(tmp_path):
     planned apart (``join_patches: false``), every pass stops at the edge. Independent:
     no design point of either half is cut deeper than the gouge tolerance by any pose of
     ``motion.json`` (the knot at the shared edge included)."""
-    import camkit
     import independent as ind
+
+    import camkit
     path = split_part(tmp_path)
     h, gouge = 0.02, 0.001
 
@@ -232,3 +233,26 @@ def test_a_long_joined_name_stays_short():
     assert len(blocks) == 1 and len(blocks[0]) == 12
     s = join([[p] for p in patches])
     assert s.name == "patch_with_a_long_name_00+10 more+patch_with_a_long_name_11"
+    long = [bezier(np.stack([*np.meshgrid(x + k, x, indexing="ij"), np.zeros((2, 2))], -1),
+                   name=("n" * 69) + str(k)) for k in range(2)]
+    name = join([[p] for p in long]).name
+    assert name.startswith("2 joined patches ") and len(name.encode()) <= 120
+
+
+def test_a_joined_name_a_patch_or_another_block_has_is_made_unique(tmp_path):
+    from camkit.pipeline import _machined_surface
+    path = split_part(tmp_path)
+    doc = json.loads(path.read_text())
+    far = json.loads(json.dumps(doc["patches"][0]))          # a copy far away, named a+b
+    far["name"] = "a+b"
+    far["control_points"] = [[[x + 10, y, z] for x, y, z in row] for row in far["control_points"]]
+    doc["patches"].append(far)
+    path.write_text(json.dumps(doc))
+    cfg = pipeline_from_dict({"name": "t", "surface": str(path),
+                              "cutter": {"radius": 0.3, "length": 3.0},
+                              "operation": {"stepover": {"scallop": 0.02}},
+                              "output": {"dir": str(tmp_path / "o")}})
+    blocks = machined_blocks(cfg)
+    assert blocks == [(("a", "b"),), "a+b"]
+    surface, members = _machined_surface(cfg, blocks[0])
+    assert surface.name == "a+b (joined 0)" and members == {"a", "b"}

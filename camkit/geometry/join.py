@@ -23,23 +23,28 @@ step-over direction where every member joins its neighbour.
 """
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 
 from camkit.geometry.surface import Surface
 
-__all__ = ["JOIN_ANGLE_DEG", "JOIN_POINT_TOL", "JOIN_SAMPLES_PER_SPAN", "joins", "join", "member_at",
-           "patch_blocks"]
+__all__ = ["JOIN_ANGLE_DEG", "JOIN_POINT_TOL", "JOIN_SAMPLES_PER_SPAN", "joins", "join",
+           "joined_name", "member_at", "patch_blocks"]
 
 #: Control points of two edges this close, relative to the larger patch's size, are one edge.
 JOIN_POINT_TOL = 1e-9
 #: Normals across a shared edge within this angle (degrees): the part is smooth there.
 JOIN_ANGLE_DEG = 0.5
-#: Edge points per knot span of the edge at which the normals of both sides are compared.
+#: Edge points per knot span of the edge at which the normals of both sides are compared,
+#: at least; an edge of degree q gets ``3 q + 2`` (the misfit of the normals is a
+#: polynomial of about that degree along the span).
 JOIN_SAMPLES_PER_SPAN = 9
 #: Relative difference of two edges' weights under which they are the same.
 JOIN_WEIGHT_TOL = 1e-12
-#: A joined surface's name longer than this (characters) names its first and last patch
-#: and the count between (it names report directories: file names stay short).
+#: A joined surface's name longer than this (bytes of UTF-8) names its first and last
+#: patch and the count between, or, still longer, the count and a hash of the full name
+#: (it names report directories: file names stay short).
 MAX_JOINED_NAME = 120
 #: Separator of the member names in a joined surface's name.
 JOIN_SEPARATOR = "+"
@@ -75,7 +80,7 @@ def joins(a: Surface, b: Surface, axis: str) -> bool:
         return False
     (a0, a1), (b0, b1) = a.domain[other], b.domain[other]
     breaks = np.unique(ka)
-    f = np.linspace(0.0, 1.0, JOIN_SAMPLES_PER_SPAN)
+    f = np.linspace(0.0, 1.0, max(JOIN_SAMPLES_PER_SPAN, 3 * a.degree[other] + 2))
     t = np.unique(np.concatenate([lo + f * (hi - lo) for lo, hi in zip(breaks[:-1], breaks[1:],
                                                                       strict=True)]))
     ta, tb = a0 + t * (a1 - a0), b0 + t * (b1 - b0)
@@ -138,12 +143,21 @@ def join(grid) -> Surface:
     ku = _joined_knots([r[0].knots_u for r in grid], p)
     kv = _joined_knots([s.knots_v for s in grid[0]], q)
     rational = any(s.is_rational for r in grid for s in r)
-    names = [s.name for r in grid for s in r]
-    name = JOIN_SEPARATOR.join(names)
-    if len(name) > MAX_JOINED_NAME:
-        name = f"{names[0]}{JOIN_SEPARATOR}{len(names) - 2} more{JOIN_SEPARATOR}{names[-1]}"
+    name = joined_name([s.name for r in grid for s in r])
     return Surface(name, (p, q), cp, w, ku, kv, kind="nurbs" if rational else "bspline",
                    units=first.units)
+
+
+def joined_name(names) -> str:
+    """The name of patches ``names`` joined: ``a+b+c``; longer than ``MAX_JOINED_NAME``
+    bytes, ``a+N more+z``; still longer, ``N joined patches <hash>``."""
+    full = JOIN_SEPARATOR.join(names)
+    if len(full.encode()) <= MAX_JOINED_NAME:
+        return full
+    short = f"{names[0]}{JOIN_SEPARATOR}{len(names) - 2} more{JOIN_SEPARATOR}{names[-1]}"
+    if len(short.encode()) <= MAX_JOINED_NAME:
+        return short
+    return f"{len(names)} joined patches {hashlib.sha1(full.encode()).hexdigest()[:12]}"
 
 
 def member_at(names, uv) -> list[str]:
