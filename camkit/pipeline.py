@@ -255,9 +255,10 @@ class RunContext:
         return self.verifier.surface
 
 
-def machined_patches(config: PipelineConfig) -> list[str | None]:
+def machined_patches(config: PipelineConfig, model=None) -> list[str | None]:
     """The patches a run machines: ``operation.patches``, else the surface's ``#patch``,
-    else every patch of a multi-patch file; ``[None]`` for a file of one surface.
+    else every patch of a multi-patch file; ``[None]`` for a file of one surface
+    (``model``: the file's patches if already loaded).
 
     Raises
     ------
@@ -266,7 +267,7 @@ def machined_patches(config: PipelineConfig) -> list[str | None]:
     """
     if config.patch is not None:
         return [config.patch]
-    names = [s_.name for s_ in load_model(config.surface)]
+    names = [s_.name for s_ in (model or load_model(config.surface))]
     if not config.operation.patches:
         return [None] if len(names) == 1 else names
     for i, name in enumerate(config.operation.patches):
@@ -279,19 +280,21 @@ def machined_patches(config: PipelineConfig) -> list[str | None]:
     return list(config.operation.patches)
 
 
-def machined_blocks(config: PipelineConfig) -> list:
+def machined_blocks(config: PipelineConfig, model=None) -> list:
     """The surfaces a run plans, in order: each a patch name of :func:`machined_patches`
     (None: the file's one surface) or, for a whole-surface finish (``stepover``, no
     ``region``, ``join_patches``), a block of patches that meet smoothly, joined into one
     surface so that passes continue across their shared edges: a tuple of rows of names,
     ``block[i][j]`` the patch over ``[i, i + 1] x [j, j + 1]`` of the joined parameters
-    (:func:`camkit.geometry.join.patch_blocks`)."""
-    names = machined_patches(config)
+    (:func:`camkit.geometry.join.patch_blocks`); ``model``: the file's patches if already
+    loaded."""
+    model = model or load_model(config.surface)
+    names = machined_patches(config, model)
     op = config.operation
     if len(names) < 2 or op.stepover is None or op.region is not None or not op.join_patches:
         return names
-    model = {s_.name: s_ for s_ in load_model(config.surface)}
-    blocks = patch_blocks([model[n] for n in names], op.direction)
+    by_name = {s_.name: s_ for s_ in model}
+    blocks = patch_blocks([by_name[n] for n in names], op.direction)
     return [b[0][0] if len(b) == 1 and len(b[0]) == 1 else tuple(tuple(r) for r in b)
             for b in blocks]
 
@@ -300,34 +303,35 @@ def _block_name(config: PipelineConfig, block, model) -> str:
     """A joined block's name (:func:`camkit.geometry.join.joined_name`), made unique
     among the file's patches and the run's other blocks by `` (joined k)``, ``k`` the
     block's place in :func:`machined_blocks`."""
-    blocks = machined_blocks(config)
+    blocks = machined_blocks(config, model)
     names = [b if not isinstance(b, tuple) else joined_name([n for r in b for n in r])
              for b in blocks]
     k = blocks.index(block)
     name = names[k]
-    taken = set(model) | {n for i, n in enumerate(names) if i != k}
+    taken = {s_.name for s_ in model} | {n for i, n in enumerate(names) if i != k}
     while name in taken:
         name = f"{names[k]} (joined {k})" if name == names[k] else name + " (joined)"
     return name
 
 
-def _machined_surface(config: PipelineConfig, patch) -> tuple[Surface, set]:
-    """The surface of a :func:`machined_blocks` item and the names of its patches."""
+def _machined_surface(config: PipelineConfig, patch, model=None) -> tuple[Surface, set]:
+    """The surface of a :func:`machined_blocks` item and the names of its patches
+    (``model``: the file's patches if already loaded)."""
     if isinstance(patch, tuple):
-        model = {s_.name: s_ for s_ in load_model(config.surface)}
-        surface = join([[model[n] for n in row] for row in patch])
+        model = model or load_model(config.surface)
+        by_name = {s_.name: s_ for s_ in model}
+        surface = join([[by_name[n] for n in row] for row in patch])
         return (replace(surface, name=_block_name(config, patch, model)),
                 {n for row in patch for n in row})
     surface = load_surface(config.surface, patch=patch or config.patch)
     return surface, {surface.name}
 
 
-def _obstacles(config: PipelineConfig, surface: Surface, members: set, cutter: FlatEndCutter,
-               gouge: float):
-    """Fixtures and the part's other patches (not among ``members``) within the tool's
-    reach of ``surface``."""
+def _obstacles(config: PipelineConfig, surface: Surface, members: set, model,
+               cutter: FlatEndCutter, gouge: float):
+    """Fixtures and the part's other patches (of ``model``, not among ``members``) within
+    the tool's reach of ``surface``."""
     fixtures = load_fixtures(config.fixtures, source=str(config.source))
-    model = load_model(config.surface)
     others = [s_ for s_ in model if s_.name not in members]
     if len(model) == 1 or not others:
         return fixtures
@@ -347,7 +351,8 @@ def run_context(config: PipelineConfig, progress: bool = False,
     stages = stages or _Stages()
     t = time.perf_counter()
     op = config.operation
-    surface, members = _machined_surface(config, patch)
+    model = load_model(config.surface)
+    surface, members = _machined_surface(config, patch, model)
     if surface.units != config.units:
         raise InputError(f"surface units '{surface.units}' differ from the pipeline's "
                          f"'{config.units}'", source=str(config.source), key="units")
@@ -362,7 +367,7 @@ def run_context(config: PipelineConfig, progress: bool = False,
     t = time.perf_counter()
     _say(progress, "tessellating the surface and building the collision scene"
          + (f" (patch {surface.name})" if patch else ""))
-    obstacles = _obstacles(config, surface, members, cutter, op.gouge_tolerance)
+    obstacles = _obstacles(config, surface, members, model, cutter, op.gouge_tolerance)
     verifier = build_verifier(surface, cutter, limits, op.tool_side, obstacles)
     stages.add("scene", t)
     settings = PassSettings(op.cc_tolerance, OrientationRules.from_operation(op),

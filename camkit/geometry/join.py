@@ -168,12 +168,8 @@ def member_at(names, uv) -> list[str]:
     uv = np.asarray(uv, float).reshape(-1, 2)
     i = np.clip(np.floor(uv[:, 0]).astype(int), 0, gu - 1)
     j = np.clip(np.floor(uv[:, 1]).astype(int), 0, gv - 1)
-    out = []
-    for a, b in zip(i, j, strict=True):
-        n = names[a][b]
-        if n not in out:
-            out.append(n)
-    return out
+    cells, first = np.unique(i * gv + j, return_index=True)
+    return [names[c // gv][c % gv] for c in cells[np.argsort(first)]]
 
 
 def _chains(order, after, before):
