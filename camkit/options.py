@@ -53,6 +53,12 @@ GCODE_DIALECTS = ("linuxcnc", "linuxcnc-tcp", "fanuc-tcp")
 DEFAULT_UNITS = "mm"
 DEFAULT_OUTPUT_ROOT = "out"
 
+#: With ``stepover: {scallop: h}`` each pass may leave along its own path (between its
+#: CLs) at most this share of ``h`` (and at most ``tolerance``): the material left between
+#: two passes is their cusp plus what they leave there, and a CL costs far less than a
+#: pass (on a gently curved patch at h = 0.01 with tolerance 0.01, the passes' own 0.01
+#: pushed 7 of 11 first-guess strips above h; at 0.0025 none, 12 passes instead of 19).
+FINISH_DEVIATION_SHARE = 0.25
 #: Defaults of the optional ``operation`` keys (FORMATS.md section 4). ``gouge_tolerance``
 #: is ``min(this, tolerance)``; ``max_lead`` / ``max_tilt`` are at least ``lead`` /
 #: ``|tilt|``.

@@ -361,7 +361,7 @@ def run_context(config: PipelineConfig, progress: bool = False,
     holder = None if hs is None else Holder(hs.radius, hs.length, hs.top_radius)
     cutter = FlatEndCutter(config.cutter.radius, config.cutter.length, holder)
     apt_tol = APT_FRACTION * op.gouge_tolerance
-    limits = Limits(deviation=op.tolerance - apt_tol, gouge=op.gouge_tolerance - apt_tol,
+    limits = Limits(deviation=op.pass_tolerance - apt_tol, gouge=op.gouge_tolerance - apt_tol,
                     obstacle_margin=apt_tol)
     stages.add("load", t)
     t = time.perf_counter()
@@ -521,7 +521,7 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
     x = machine_samples(res.motion, band.cutter.radius, ctx.apt_tol)
     tips, axes = res.motion.tip_axis(x)
     axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
-    apt_limits = Limits(deviation=op.tolerance, gouge=op.gouge_tolerance)
+    apt_limits = Limits(deviation=op.pass_tolerance, gouge=op.gouge_tolerance)
     apt_check = band.verify_polyline(tips, axes, curve, APT_CHECK_SAMPLES,
                                      len(res.check.fit_w) - 1, apt_limits, ctx.apt_tol)
     if not apt_check.ok:
@@ -789,7 +789,7 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
         _say(progress, f"stepover{where}: {len(shapes)} iso-scallop passes for scallop {h:g}")
     else:
         first = initial_passes(ctx.surface, op.direction, region, h, v.cutter.radius, op.lead,
-                               op.tilt, v.side)
+                               op.tilt, v.side, op.max_lead)
         shapes, planned, skipped = {float(a): float(a) for a in first}, {}, []
         _say(progress, f"stepover{where}: {len(first)} passes for scallop {h:g} (first guess)")
     n_first = len(shapes)
@@ -995,7 +995,8 @@ def summarise(config: PipelineConfig, outcomes, skipped, stages: _Stages, links:
         "format": "camkit.summary/1",
         "name": config.name,
         "camkit_version": __version__,
-        "tolerances": {"tolerance": op.tolerance, "gouge_tolerance": op.gouge_tolerance,
+        "tolerances": {"tolerance": op.tolerance, "pass_tolerance": op.pass_tolerance,
+                       "gouge_tolerance": op.gouge_tolerance,
                        "apt_share": APT_FRACTION * op.gouge_tolerance,
                        "cc_tolerance": op.cc_tolerance},
         "tool": {"radius": config.cutter.radius, "length": config.cutter.length,
@@ -1038,7 +1039,7 @@ def _gcode_header(config: PipelineConfig, apt_share: float) -> list[str]:
             f"{coords}; the controlled point is the tool tip",
             f"tool: T1 flat-end cutter, radius {c.radius:g}, length {c.length:g} {config.units}; "
             f"its length offset is the controller's (H1)",
-            f"tolerances: surface {op.tolerance:g}, gouge {op.gouge_tolerance:g}, "
+            f"tolerances: surface {op.pass_tolerance:g}, gouge {op.gouge_tolerance:g}, "
             f"interpolation share {apt_share:g} {config.units}; feed {config.output.feedrate:g} "
             f"{config.units}/min, G93 inverse time on cutting moves",
             "the first rapid starts where the machine stands: start above the part"]

@@ -11,31 +11,64 @@ import surfaces
 import camkit
 from camkit.io.surface_file import surface_from_dict
 from camkit.toolpath.finish import FIRST_GUESS_FRACTION, initial_passes, strip_scallop
-from camkit.toolpath.stepover import effective_radius, strip_width
+from camkit.toolpath.stepover import effective_radius, profile_height, strip_width
 
 R = 0.3
 PLANE = {"name": "plane", "type": "bezier", "degree": [1, 1],
          "control_points": [[[0, 0, 0], [0, 4, 0]], [[4, 0, 0], [4, 4, 0]]]}
 
 
+def _rim_width(h, lead, tilt, kappa, samples=2_000_001):
+    """Independent route to the strip width: the cutter placed on the local frame by
+    Eq. (10) (``cutter_poses``), its rim sampled densely, and the two crossings of
+    ``z + kappa y^2 / 2 = h`` nearest the CC point, one on each side."""
+    from camkit.geometry import dualquat as dqm
+    from camkit.toolpath.frames import cutter_poses
+    pose = cutter_poses(np.zeros(3), np.eye(3), lead, tilt, R)
+    t = np.linspace(0.0, 2.0 * np.pi, samples)
+    rim = dqm.dq_transform_points(pose, np.stack([R * np.cos(t), R * np.sin(t), 0 * t], 1))
+    assert rim[:, 2].min() > -1e-12                          # the CC point is the lowest
+    g = rim[:, 2] + 0.5 * kappa * rim[:, 1] ** 2 - h
+    i = np.flatnonzero(np.sign(g[:-1]) != np.sign(g[1:]))
+    y = rim[i, 1] - g[i] * (rim[i + 1, 1] - rim[i, 1]) / (g[i + 1] - g[i])
+    return y[y > 0].min() - y[y < 0].max()
+
+
 def test_effective_radius_cases():
     assert effective_radius(R, 5.0, 0.0) == pytest.approx(R / np.sin(np.radians(5.0)))
     assert effective_radius(R, 90.0, 0.0) == pytest.approx(R)      # upright disc: the rim itself
     assert np.isinf(effective_radius(R, 0.0, 0.0))                 # flat bottom
-    # tilt turns the profile: the ellipse of the rim projected across the feed
-    lam, om = np.radians(10.0), np.radians(20.0)
-    expect = R * np.sin(lam) ** 2 / (np.sin(om) ** 2 + np.sin(lam) ** 2 * np.cos(om) ** 2) ** 1.5
-    assert effective_radius(R, 10.0, 20.0) == pytest.approx(expect)
+    # the tilt (about the normal) foreshortens the profile: the profile's own curvature
+    # at the CC point, by finite differences
+    for lead, tilt in ((10.0, 20.0), (30.0, -40.0), (60.0, 10.0)):
+        e = 1e-4
+        z = profile_height(np.array([-e, 0.0, e]), R, lead, tilt)
+        assert abs(z[1]) < 1e-15 and abs(z[2] - z[0]) < 1e-7
+        assert e * e / (z[0] - 2 * z[1] + z[2]) == pytest.approx(effective_radius(R, lead, tilt),
+                                                                 rel=1e-6)
 
 
-def test_strip_width_on_a_circle_profile_is_the_chord_formula():
-    """Two circles of radius R_e on a line, w apart: the cusp is R_e - sqrt(R_e^2 - w^2/4),
-    and the formula h = w^2 / (8 R_e) agrees to second order."""
-    re_ = effective_radius(R, 5.0, 0.0)
-    for h in (1e-3, 1e-4, 1e-5):
+@pytest.mark.parametrize("h, lead, tilt, kappa", [
+    (0.01, 5.0, 0.0, 0.0), (1e-3, 5.0, 0.0, 0.0), (4e-3, 30.0, 40.0, 0.7),
+    (2e-3, 12.0, -15.0, -0.4), (1e-3, 60.0, 10.0, 1.5), (5e-3, 8.0, 25.0, 0.0)])
+def test_strip_width_is_the_rim_chord_of_the_placed_cutter(h, lead, tilt, kappa):
+    """The width of ``{G <= h}`` against the rim of the cutter placed by Eq. (10)."""
+    assert strip_width(h, R, lead, tilt, kappa) == pytest.approx(_rim_width(h, lead, tilt, kappa),
+                                                                 rel=1e-7)
+
+
+def test_strip_width_lead_only_closed_form_and_second_order():
+    """Lead only, on a plane: the profile is the ellipse of semi-axes ``R`` and
+    ``b = R sin(lead)``, so ``w = 2 R sqrt(1 - (1 - h / b)^2)``; for small ``h`` the
+    osculating-circle formula ``sqrt(8 h R_e)``, which overestimates the width."""
+    b = R * np.sin(np.radians(5.0))
+    for h in (1e-2, 1e-3, 1e-5):
         w = strip_width(h, R, 5.0, 0.0, 0.0)
-        exact = re_ - np.sqrt(re_ ** 2 - w ** 2 / 4)
-        assert exact == pytest.approx(h, rel=2 * h / re_ + 1e-12)
+        assert w == pytest.approx(2 * R * np.sqrt(1 - (1 - h / b) ** 2), rel=1e-9)
+        osc = np.sqrt(8 * h * effective_radius(R, 5.0, 0.0))
+        assert w < osc and osc / w - 1 == pytest.approx(h / (4 * b), rel=0.25)
+    assert strip_width(0.01, R, 0.0, 0.0, 0.0) == pytest.approx(2 * R)   # flat bottom: the disc
+    assert np.isnan(strip_width(0.01, R, 5.0, 0.0, np.nan))              # a pole
 
 
 def test_curvature_narrows_convex_and_widens_concave():
@@ -56,9 +89,9 @@ def _planned(tmp_path, surface_dict, passes, **op):
 @pytest.mark.parametrize("h", [2e-3, 5e-4])
 def test_plane_measured_scallop_is_the_formula(tmp_path, h):
     """On a plane the lead stays at its default and the measured cusp between two passes
-    one formula strip apart is h to second order (the rim is an ellipse, not a circle)."""
+    one strip apart is h: the profile (the rim's ellipse) is exact there."""
     s = surface_from_dict(PLANE)
-    ps = initial_passes(s, "v", ((0.0, 1.0), (0.0, 1.0)), h, R, 5.0, 0.0, 1.0)
+    ps = initial_passes(s, "v", ((0.0, 1.0), (0.0, 1.0)), h, R, 5.0, 0.0, 1.0, 60.0)
     w = strip_width(h, R, 5.0, 0.0, 0.0)
     assert np.allclose(np.diff(ps)[:-1] * 4.0, FIRST_GUESS_FRACTION * w)
     pair = (0.3, 0.3 + w / 4.0)                      # one formula strip apart
@@ -67,14 +100,14 @@ def test_plane_measured_scallop_is_the_formula(tmp_path, h):
     st = strip_scallop(s, "v", 1.0, R, *pair, [o.result for o in res.passes])
     sc = st.scallop
     assert st.reached == st.points
-    assert sc == pytest.approx(h, rel=8 * h / R)
+    assert sc == pytest.approx(h, rel=1e-3)
 
 
 @pytest.mark.parametrize("sign, lead", [(1.0, 5.0), (-1.0, 12.0)], ids=["convex", "concave"])
 def test_cylinder_measured_scallop_is_the_formula(tmp_path, sign, lead):
     """A cylinder of radius 2 across the feed (straight along it), machined from outside
     (convex) or inside (concave): the measured cusp between passes one formula strip
-    apart matches h to second order. Inside, the lead is 12 deg (the rim's profile,
+    apart matches h closely. Inside, the lead is 12 deg (the rim's profile,
     R / sin(lead) = 1.44, must be tighter than the trough's 2, or the rim gouges)."""
     cyl = surfaces.concave_cylinder(R=2.0, length=3.0, half_angle_deg=30.0)
     if sign > 0:  # the same trough turned over: the tool above its outside
@@ -84,7 +117,7 @@ def test_cylinder_measured_scallop_is_the_formula(tmp_path, sign, lead):
     side = tool_side_sign(s)
     errors = []
     for h in (1e-3, 2.5e-4):
-        ps = initial_passes(s, "v", ((0.3, 0.7), (0.0, 1.0)), h, R, lead, 0.0, side)
+        ps = initial_passes(s, "v", ((0.3, 0.7), (0.0, 1.0)), h, R, lead, 0.0, side, 60.0)
         pair = (ps[1], ps[1] + (ps[2] - ps[1]) / FIRST_GUESS_FRACTION)   # one formula strip
         res = _planned(tmp_path, cyl, pair, lead=lead)
         assert all(np.allclose(o.result.cls.lead, lead) for o in res.passes)
@@ -92,8 +125,9 @@ def test_cylinder_measured_scallop_is_the_formula(tmp_path, sign, lead):
         sc = st.scallop
         assert st.reached == st.points
         errors.append(abs(sc - h) / h)
-    # exact to second order: the relative error falls with h (as w^2, so about 4x here)
-    assert errors[1] < 0.05 and errors[1] < errors[0] / 2.5, errors
+    # the profile is exact, the surface second order (its curvature across the feed):
+    # the relative error is small and falls with h (with the width, about 2x here)
+    assert errors[0] < 0.01 and errors[1] < errors[0] / 1.5, errors
 
 
 @pytest.mark.slow

@@ -67,6 +67,7 @@ from camkit.options import (
     DIRECTIONS,
     END_CONDITIONS,
     FEEDRATE_PER_UNIT,
+    FINISH_DEVIATION_SHARE,
     GCODE_DIALECTS,
     HOLDER_TYPES,
     KINEMATICS,
@@ -174,6 +175,15 @@ class OperationSpec:
     #: into one surface (:mod:`camkit.geometry.join`), so passes continue across edges
     join_patches: bool = OPERATION_DEFAULTS["join_patches"]
     workers: int | None = OPERATION_DEFAULTS["workers"]
+
+    @property
+    def pass_tolerance(self) -> float:
+        """The deviation each pass may leave along its own path: ``tolerance``, and with
+        ``stepover`` at most ``FINISH_DEVIATION_SHARE`` of the scallop height (the material
+        left between passes is the cusp plus what the passes leave there)."""
+        if self.stepover is None:
+            return self.tolerance
+        return min(self.tolerance, FINISH_DEVIATION_SHARE * self.stepover)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -478,12 +488,6 @@ def _build(data, ctx: Ctx, base_dir: Path, out_dir, stem: str,
     if operation.stepover is not None and operation.stepover >= cutter.radius:
         raise ctx.error("operation.stepover.scallop",
                         f"{operation.stepover:g} is not below the cutter radius {cutter.radius:g}")
-    if operation.stepover is not None and operation.stepover < operation.tolerance:
-        raise ctx.error("operation.stepover.scallop",
-                        f"{operation.stepover:g} is below operation.tolerance "
-                        f"{operation.tolerance:g}: each pass may itself leave up to the "
-                        f"tolerance along its path, so no spacing of the passes keeps the "
-                        f"material left under the scallop; give tolerance <= scallop")
     if operation.strategy == "isoscallop" and operation.stepover is None:
         raise ctx.error("operation.strategy", "isoscallop lays its passes for a scallop height: "
                                               "give stepover: {scallop: h} instead of passes")

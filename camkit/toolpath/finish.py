@@ -2,9 +2,12 @@
 
 :func:`initial_passes` lays iso-parametric passes across a region, the first and last on
 its boundary (a cutter centred on the boundary curve cuts it), each next one a strip
-width further (:func:`camkit.toolpath.stepover.strip_width` with the default posture and
-the surface's normal curvature across the feed), conservatively: per pass the smallest
-strip along it, turned into a parameter step with the largest cross-feed speed
+width further (:func:`camkit.toolpath.stepover.strip_width` with the surface's normal
+curvature across the feed and the posture the planner can be expected to take: the
+default tilt, and the default lead or, where the surface curves up along the feed or
+across it, the smallest lead of the local gouge condition,
+:func:`camkit.toolpath.orientation.local_min_lead`), conservatively: per pass the
+smallest strip along it, turned into a parameter step with the largest cross-feed speed
 ``|S_p x S_w| / |S_w|`` along it.
 
 :func:`strip_scallop` then measures what two neighbouring planned passes leave between
@@ -33,10 +36,10 @@ __all__ = ["initial_passes", "strip_scallop", "Strip", "next_scallop_curve", "fi
 #: Samples along each pass of the first guess, and along / across each measured strip.
 ALONG_SAMPLES = 64
 ACROSS_SAMPLES = 9
-#: The first guess lays passes this fraction of the formula's strip apart: the formula is
-#: second order, and the cusps measured one formula strip apart came out up to 4 % (plane,
-#: h = 2e-3) and 11 % (concave cylinder, h = 1e-3) above h; 0.9 of the width is 0.81 of
-#: the height.
+#: The first guess lays passes this fraction of the exact profile's strip apart (0.81 of
+#: the height): room for what the width does not see, the posture and the curvature
+#: changing across the strip, and what the passes leave along themselves there (at most
+#: ``FINISH_DEVIATION_SHARE`` of ``h``).
 FIRST_GUESS_FRACTION = 0.9
 #: The cusp between two passes peaks between the grid points: around the ``PEAK_POINTS``
 #: highest a ``PEAK_GRID`` square of points one grid step either way is measured, then
@@ -84,7 +87,7 @@ def _cross_feed(surface, direction, p, w, side, slope=0.0):
     return kappa, speed
 
 
-def initial_passes(surface, direction, region, scallop, radius, lead, tilt, side):
+def initial_passes(surface, direction, region, scallop, radius, lead, tilt, side, max_lead):
     """First-guess pass parameters across ``region`` (sorted, both ends included).
 
     Parameters
@@ -98,7 +101,11 @@ def initial_passes(surface, direction, region, scallop, radius, lead, tilt, side
         Cutter radius; default lead and tilt (degrees).
     side : float
         Tool side as a multiple of ``Su x Sv``.
+    max_lead : float
+        The machine's lead limit (degrees): the lead where no smaller one meets the local
+        gouge condition.
     """
+    from camkit.toolpath.orientation import local_min_lead
     (pa, pb), (wa, wb) = region if direction == "v" else region[::-1]
     w = np.linspace(wa, wb, ALONG_SAMPLES)
     out = [pa]
@@ -107,7 +114,10 @@ def initial_passes(surface, direction, region, scallop, radius, lead, tilt, side
         for probe in (p, p + POLE_PROBE * (pb - pa)):  # along a pole: just beside it
             with np.errstate(divide="ignore", invalid="ignore"):  # no normal, no speed there
                 kappa, speed = _cross_feed(surface, direction, np.full_like(w, probe), w, side)
-                widths = strip_width(scallop, radius, lead, tilt, kappa)
+                need = local_min_lead(PassCurve(surface, direction, float(probe), side), w,
+                                      radius, tilt, max_lead, lead)
+                widths = strip_width(scallop, radius, np.where(np.isnan(need), max_lead, need),
+                                     tilt, kappa)
             ok = np.isfinite(widths) & np.isfinite(speed) & (speed > 0)
             if ok.any():
                 break

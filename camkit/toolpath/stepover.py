@@ -1,57 +1,109 @@
-"""Pass spacing for a scallop height: the effective cutting profile of a tilted flat-end
+"""Pass spacing for a scallop height: the exact cutting profile of a tilted flat-end
 cutter across the feed, combined with the surface's normal curvature there.
 
-A flat-end cutter of radius ``R`` inclined by the lead ``lambda`` (about the cross-feed
-axis) and the tilt ``omega`` (about the feed axis, paper Eq. 10) cuts, across the feed,
-with its rim projected onto the plane normal to the feed: an ellipse. At its lowest
-point the radius of curvature of that profile is::
+A flat-end cutter of radius ``R`` placed by Eq. (10) (lead ``lambda`` about ``Y_L``, then
+tilt ``omega`` about ``Z_L``; :mod:`camkit.toolpath.frames`) and moved along the feed
+``X_L`` cuts, in the plane normal to the feed, the lower boundary of its bottom disc
+projected along ``X_L``: an ellipse through the CC point, which is its lowest point. In
+``(y, z)`` (``Y_L``, ``Z_L``; the CC point at the origin) that boundary is::
 
-    R_e = R sin^2(lambda) / (sin^2(omega) + sin^2(lambda) cos^2(omega))^(3/2)
+    z(y) = R sin(l) (1 - a c sin(w) / n - sqrt(1 - a^2) |cos(w)| / n),
+    a = (y + R c sin(w)) / (R n),   n = sqrt(c^2 sin^2(w) + cos^2(w)),  c = cos(l)
 
-(``R / sin(lambda)`` for lead only). Two neighbouring profiles touching a surface whose
-normal curvature across the feed is ``kappa`` (positive where the surface bends away from
-the tool, convex) leave, for a pass spacing ``w`` small against both radii, a cusp of
-height ``h = w^2 (1/R_e + kappa) / 8``: two circles of curvature ``1/R_e`` rolling on a
-curve of curvature ``kappa`` separate from it as ``(1/R_e + kappa) d^2 / 2`` at distance
-``d``, and the cusp lies at ``d = w / 2``. So::
+for ``|a| <= 1`` (``l = lambda``, ``w = omega``; the disc's basis ``X_T, Y_T`` projected,
+the lowest point of each chord ``y = const``), its radius of curvature at the CC point
+``R cos^2(omega) / sin(lambda)`` (MOTION_MATH.md section 5; :func:`effective_radius`).
 
-    w = sqrt(8 h / (1 / R_e + kappa))
+Two neighbouring passes ``w`` apart on a surface whose normal curvature across the feed
+is ``kappa`` (positive where the surface bends away from the tool, convex) leave between
+them the material under the crossing of their profiles. Measured from the surface, a
+profile stands ``G(y) = z(y) + kappa y^2 / 2`` above it (second order in the surface,
+exact in the cutter), and the neighbour's profile is the same shifted by ``w``. The cusp
+is at most ``h`` exactly when the neighbour's CC point lies within the set
+``{y : G(y) <= h}`` around the CC point, so the widest spacing is that set's width::
 
-It is exact to second order; the planner uses it only as a first guess and measures the
-cusp on the exact swept surfaces (:mod:`camkit.toolpath.finish`).
+    w(h) = y_+(h) - y_-(h),   G(y_+) = G(y_-) = h,   y_- < 0 < y_+
+
+(a tilted profile is not symmetric: the cusp is not half way). To second order this is
+the osculating-circle formula ``w = sqrt(8 h / (1 / R_e + kappa))``, which overestimates
+the width where ``h`` is not small against the profile's depth ``R sin(lambda)`` (11 %
+for ``R = 0.3``, lead 5 deg and ``h = 0.01``). The planner uses the width as a first
+guess and measures the cusp on the exact swept surfaces (:mod:`camkit.toolpath.finish`).
 """
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["effective_radius", "strip_width"]
+__all__ = ["effective_radius", "profile_height", "strip_width", "PROFILE_SAMPLES", "BISECTIONS"]
+
+#: Samples of the profile on each side of the CC point at which the first crossing of
+#: ``G(y) = h`` is bracketed (``G`` need not be monotone on a concave surface), and the
+#: bisections that then find it (the bracket shrinks to ``2^-BISECTIONS`` of a sample).
+PROFILE_SAMPLES = 256
+BISECTIONS = 30
 
 
 def effective_radius(radius, lead_deg, tilt_deg):
-    """Radius of curvature ``R_e`` of the cross-feed cutting profile at its lowest point.
+    """Radius of curvature of the cross-feed cutting profile at the CC point.
 
     Parameters
     ----------
     radius : float
         Cutter radius ``R``.
     lead_deg, tilt_deg : array_like
-        Lead ``lambda`` (> 0) and tilt ``omega``, degrees.
+        Lead ``lambda`` (> 0) and tilt ``omega`` (about the normal), degrees.
 
     Returns
     -------
     ndarray
-        ``R sin^2 lambda / (sin^2 omega + sin^2 lambda cos^2 omega)^(3/2)``; ``inf`` for
-        ``lambda = 0`` (the flat bottom: no curvature across the feed).
+        ``R cos^2(omega) / sin(lambda)``; ``inf`` for ``lambda = 0`` (the flat bottom: no
+        curvature across the feed).
     """
     sl = np.sin(np.radians(np.asarray(lead_deg, dtype=float)))
-    so, co = np.sin(np.radians(tilt_deg)), np.cos(np.radians(tilt_deg))
-    den = (so * so + sl * sl * co * co) ** 1.5
+    co = np.cos(np.radians(np.asarray(tilt_deg, dtype=float)))
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(sl > 0, radius * sl * sl / den, np.inf)
+        return np.where(sl > 0, radius * co * co / sl, np.inf)
+
+
+def _profile(radius, lead_deg, tilt_deg):
+    """Constants of the profile (module docstring): ``(R sin l, c sin w, |cos w|, n,
+    R c sin w)``, each broadcast to the postures' shape."""
+    lam = np.radians(np.asarray(lead_deg, dtype=float))
+    om = np.radians(np.asarray(tilt_deg, dtype=float))
+    lam, om = np.broadcast_arrays(lam, om)
+    c = np.cos(lam)
+    cs = c * np.sin(om)
+    co = np.abs(np.cos(om))
+    n = np.sqrt(cs * cs + co * co)
+    return radius * np.sin(lam), cs, co, n, radius * cs
+
+
+def profile_height(y, radius, lead_deg, tilt_deg):
+    """Height above the CC point of the cross-feed cutting profile (module docstring).
+
+    Parameters
+    ----------
+    y : array_like
+        Offsets along ``Y_L`` from the CC point (model units), broadcast with the postures.
+    radius : float
+    lead_deg, tilt_deg : array_like
+        Posture, degrees.
+
+    Returns
+    -------
+    ndarray
+        ``z(y)``; ``inf`` beyond the disc's extent across the feed.
+    """
+    depth, cs, co, n, shift = _profile(radius, lead_deg, tilt_deg)
+    a = (np.asarray(y, dtype=float) + shift) / (radius * n)
+    with np.errstate(invalid="ignore"):
+        z = depth * (1.0 - a * cs / n - np.sqrt(1.0 - a * a) * co / n)
+    return np.where(np.abs(a) <= 1.0, z, np.inf)
 
 
 def strip_width(scallop, radius, lead_deg, tilt_deg, kappa):
-    """Pass spacing ``w = sqrt(8 h / (1/R_e + kappa))`` for the scallop height ``h``.
+    """Widest pass spacing for the scallop height ``h``: the width of
+    ``{y : z(y) + kappa y^2 / 2 <= h}`` around the CC point (module docstring).
 
     Parameters
     ----------
@@ -66,12 +118,33 @@ def strip_width(scallop, radius, lead_deg, tilt_deg, kappa):
     Returns
     -------
     ndarray
-        Spacing, at most the cutter's diameter (the profile's chord at the cusp height
-        cannot be wider than the cutter); where ``1/R_e + kappa <= 0`` (a concave
-        surface tighter than the profile) the diameter as well: the profile gouges
-        there before it scallops, which the planner's checks decide.
+        Spacing, at most the disc's extent across the feed (``<= 2 R``): where the set
+        reaches the disc's edge on a side (a flat bottom, or a concave surface tighter
+        than the profile, where the profile gouges before it scallops, which the
+        planner's checks decide) it ends there. NaN where ``kappa`` is not finite.
     """
-    c = 1.0 / effective_radius(radius, lead_deg, tilt_deg) + np.asarray(kappa, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        w = np.where(c > 0, np.sqrt(8.0 * scallop / c), np.inf)
-    return np.minimum(w, 2.0 * radius)
+    kappa = np.asarray(kappa, dtype=float)
+    depth, cs, co, n, shift = _profile(radius, lead_deg, tilt_deg)
+    shape = np.broadcast_shapes(kappa.shape, depth.shape)
+    depth, cs, co, n, shift, kappa = (np.broadcast_to(x, shape)[..., None]
+                                      for x in (depth, cs, co, n, shift, kappa))
+    t = np.arange(PROFILE_SAMPLES + 1) / PROFILE_SAMPLES         # fractions out to the edge
+    width = np.zeros(shape)
+    for sign in (1.0, -1.0):
+        edge = radius * n - sign * shift                          # the disc's extent this side
+
+        def gap(d, sign=sign):
+            """``G`` at the distance ``d`` from the CC point on this side."""
+            y = sign * d
+            a = np.clip((y + shift) / (radius * n), -1.0, 1.0)
+            return depth * (1.0 - a * cs / n - np.sqrt(1.0 - a * a) * co / n) + 0.5 * kappa * y * y
+
+        over = gap(edge * t) > scallop
+        j = np.maximum(np.argmax(over, axis=-1)[..., None], 1)    # first sample above h
+        hi, lo = edge * t[j], edge * t[j - 1]                     # (G = 0 at the CC point)
+        for _ in range(BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            above = gap(mid) > scallop
+            lo, hi = np.where(above, lo, mid), np.where(above, mid, hi)
+        width += np.where(over.any(axis=-1, keepdims=True), 0.5 * (lo + hi), edge)[..., 0]
+    return np.where(np.isfinite(kappa[..., 0]), width, np.nan)
