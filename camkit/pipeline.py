@@ -789,7 +789,7 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
         _say(progress, f"stepover{where}: {len(shapes)} iso-scallop passes for scallop {h:g}")
     else:
         first = initial_passes(ctx.surface, op.direction, region, h, v.cutter.radius, op.lead,
-                               op.tilt, v.side, op.max_lead)
+                               op.tilt, v.side, op.max_lead, op.smooth_postures)
         shapes, planned, skipped = {float(a): float(a) for a in first}, {}, []
         _say(progress, f"stepover{where}: {len(first)} passes for scallop {h:g} (first guess)")
     n_first = len(shapes)

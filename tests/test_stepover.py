@@ -91,7 +91,7 @@ def test_plane_measured_scallop_is_the_formula(tmp_path, h):
     """On a plane the lead stays at its default and the measured cusp between two passes
     one strip apart is h: the profile (the rim's ellipse) is exact there."""
     s = surface_from_dict(PLANE)
-    ps = initial_passes(s, "v", ((0.0, 1.0), (0.0, 1.0)), h, R, 5.0, 0.0, 1.0, 60.0)
+    ps = initial_passes(s, "v", ((0.0, 1.0), (0.0, 1.0)), h, R, 5.0, 0.0, 1.0, 60.0, True)
     w = strip_width(h, R, 5.0, 0.0, 0.0)
     assert np.allclose(np.diff(ps)[:-1] * 4.0, FIRST_GUESS_FRACTION * w)
     pair = (0.3, 0.3 + w / 4.0)                      # one formula strip apart
@@ -117,7 +117,7 @@ def test_cylinder_measured_scallop_is_the_formula(tmp_path, sign, lead):
     side = tool_side_sign(s)
     errors = []
     for h in (1e-3, 2.5e-4):
-        ps = initial_passes(s, "v", ((0.3, 0.7), (0.0, 1.0)), h, R, lead, 0.0, side, 60.0)
+        ps = initial_passes(s, "v", ((0.3, 0.7), (0.0, 1.0)), h, R, lead, 0.0, side, 60.0, True)
         pair = (ps[1], ps[1] + (ps[2] - ps[1]) / FIRST_GUESS_FRACTION)   # one formula strip
         res = _planned(tmp_path, cyl, pair, lead=lead)
         assert all(np.allclose(o.result.cls.lead, lead) for o in res.passes)
@@ -206,3 +206,23 @@ def test_strips_measured_as_tasks_of_a_pool_are_those_measured_here(tmp_path):
     assert len(here) == 2 and all(0 < s.scallop < 0.05 for s in here)
     for a, b in zip(here, there, strict=True):
         assert a.scallop == b.scallop and np.array_equal(a.left, b.left)
+
+
+def test_a_scallop_below_the_tolerance_and_the_gouge_limit_finishes(tmp_path):
+    """A scallop below ``tolerance`` (each pass then keeps ``h / 4`` along itself) and below
+    the default gouge tolerance (which then defaults to ``h / 2``, so that the pass keeps
+    more than the machine's interpolation share): a small plane finishes within ``h``,
+    every pass within ``pass_tolerance``. (With the pass tolerance below the interpolation
+    share every pass was infeasible.)"""
+    (tmp_path / "s.json").write_text(json.dumps({**PLANE, "control_points": [
+        [[0, 0, 0], [0, 1, 0]], [[0.5, 0, 0], [0.5, 1, 0]]]}))
+    cfg = {"surface": str(tmp_path / "s.json"), "cutter": {"radius": R, "length": 3.0},
+           "operation": {"direction": "v", "stepover": {"scallop": 0.001}, "tolerance": 0.001,
+                         "workers": 1},
+           "output": {"dir": str(tmp_path / "out")}}
+    res = camkit.run(cfg, write=False)
+    tol = res.summary["tolerances"]
+    assert tol["pass_tolerance"] == pytest.approx(2.5e-4) and tol["gouge_tolerance"] == 5e-4
+    assert all(p["max_deviation"] <= tol["pass_tolerance"] for p in res.summary["passes"])
+    fin = res.summary["surface_finish"]
+    assert fin["max_scallop"] <= 0.001 and fin["covered_fraction"] == 1.0

@@ -42,7 +42,8 @@ Notes
 - Integers are accepted for floats; booleans are never numbers.
 - Plain (unquoted) scalars such as ``1e-3`` are numbers (PyYAML alone reads them as
   strings because YAML 1.1 wants a dot in a float).
-- ``gouge_tolerance`` defaults to ``min(0.001, tolerance)``; ``max_lead``/``max_tilt``
+- ``gouge_tolerance`` defaults to ``min(0.001, tolerance)`` (with ``stepover: {scallop:
+  h}`` also at most ``h / 2``, its limit there); ``max_lead``/``max_tilt``
   default to 60 or the given lead/|tilt| if larger.
 - Aliases and anchors work (an alias is walked once, so alias bombs are cheap).
 - Duplicate keys are refused (PyYAML silently keeps the last one).
@@ -334,6 +335,19 @@ def _operation(ctx: Ctx, data) -> OperationSpec:
         return ctx.choice(d, sec, key, _OP[key], allowed)
 
     tolerance = num("tolerance", **pos)
+    stepover = _stepover(ctx, d)
+    # with a stepover each pass keeps min(tolerance, share * h) along itself, of which the
+    # machine's interpolation keeps a quarter of the gouge tolerance: at most half of it
+    gouge_high = tolerance if stepover is None else \
+        min(tolerance, 2.0 * FINISH_DEVIATION_SHARE * stepover)
+    if stepover is not None and "gouge_tolerance" in d and is_number(d["gouge_tolerance"]) \
+            and float(d["gouge_tolerance"]) > gouge_high >= 0 and gouge_high < tolerance:
+        raise ctx.error("operation.gouge_tolerance",
+                        f"{float(d['gouge_tolerance']):g} is above {gouge_high:g}, half the "
+                        f"scallop {stepover:g}: each pass may leave a quarter of the scallop "
+                        f"along itself, and the machine's interpolation between GOTOs keeps a "
+                        f"quarter of the gouge tolerance of that; give gouge_tolerance <= "
+                        f"{gouge_high:g}")
     lead = num("lead", low=0.0, **angle)
     tilt = num("tilt", low=-MAX_ANGLE_DEG, low_open=True, **angle)
     return OperationSpec(
@@ -342,8 +356,8 @@ def _operation(ctx: Ctx, data) -> OperationSpec:
         passes=_passes(ctx, d),
         cc_tolerance=num("cc_tolerance", **pos),
         tolerance=tolerance,
-        gouge_tolerance=num("gouge_tolerance", min(_OP["gouge_tolerance"], tolerance),
-                            low=0.0, low_open=True, high=tolerance),
+        gouge_tolerance=num("gouge_tolerance", min(_OP["gouge_tolerance"], gouge_high),
+                            low=0.0, low_open=True, high=gouge_high),
         lead=lead,
         tilt=tilt,
         max_lead=num("max_lead", max(_OP["max_lead"], lead), low=lead, **angle),
@@ -365,7 +379,7 @@ def _operation(ctx: Ctx, data) -> OperationSpec:
         order=pick("order", ORDERS),
         workers=(None if d.get("workers") is None else
                  ctx.integer(d, sec, "workers", 1, low=1, high=MAX_WORKERS)),
-        stepover=_stepover(ctx, d), region=_region(ctx, d), patches=_patch_names(ctx, d),
+        stepover=stepover, region=_region(ctx, d), patches=_patch_names(ctx, d),
         join_patches=ctx.boolean(d, sec, "join_patches", _OP["join_patches"]))
 
 

@@ -87,7 +87,8 @@ def _cross_feed(surface, direction, p, w, side, slope=0.0):
     return kappa, speed
 
 
-def initial_passes(surface, direction, region, scallop, radius, lead, tilt, side, max_lead):
+def initial_passes(surface, direction, region, scallop, radius, lead, tilt, side, max_lead,
+                   smooth):
     """First-guess pass parameters across ``region`` (sorted, both ends included).
 
     Parameters
@@ -104,6 +105,10 @@ def initial_passes(surface, direction, region, scallop, radius, lead, tilt, side
     max_lead : float
         The machine's lead limit (degrees): the lead where no smaller one meets the local
         gouge condition.
+    smooth : bool
+        ``smooth_postures``: the planner gives a pass one posture along its whole length
+        (the largest any of its CC points needs), so the strip is taken with the largest
+        predicted lead of the pass at every sample; else each sample's own.
     """
     from camkit.toolpath.orientation import local_min_lead
     (pa, pb), (wa, wb) = region if direction == "v" else region[::-1]
@@ -116,8 +121,11 @@ def initial_passes(surface, direction, region, scallop, radius, lead, tilt, side
                 kappa, speed = _cross_feed(surface, direction, np.full_like(w, probe), w, side)
                 need = local_min_lead(PassCurve(surface, direction, float(probe), side), w,
                                       radius, tilt, max_lead, lead)
-                widths = strip_width(scallop, radius, np.where(np.isnan(need), max_lead, need),
-                                     tilt, kappa)
+                # no lead up to max_lead meets the condition: max_lead (a pole: no lead)
+                need = np.where(np.isnan(need) & np.isfinite(kappa), max_lead, need)
+                if smooth and np.isfinite(need).any():
+                    need = np.full_like(need, np.nanmax(need))
+                widths = strip_width(scallop, radius, need, tilt, kappa)
             ok = np.isfinite(widths) & np.isfinite(speed) & (speed > 0)
             if ok.any():
                 break
