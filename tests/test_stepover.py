@@ -146,6 +146,9 @@ def test_paper_surface_finished_at_scallop(tmp_path):
     fin = res.summary["surface_finish"]
     assert fin["max_scallop"] <= 0.01 and fin["covered_fraction"] == 1.0
     assert fin["passes"] == len(res.passes) >= fin["first_guess_passes"]
+    # the first guess takes the leads the planner will take (the local gouge condition's,
+    # the pass's largest with smoothed postures): few strips, if any, need a pass inserted
+    assert fin["passes"] <= 1.1 * fin["first_guess_passes"], fin
     assert max(p["max_gouge"] for p in res.summary["passes"]) <= 0.001
     # independent: the material left at design points between the passes, along the
     # normal, by the bottom disc of each continuous motion read from motion.json (dense
