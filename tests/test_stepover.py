@@ -10,12 +10,7 @@ import surfaces
 
 import camkit
 from camkit.io.surface_file import surface_from_dict
-from camkit.toolpath.finish import (
-    FIRST_GUESS_FRACTION,
-    MAX_STRETCH,
-    initial_passes,
-    strip_scallop,
-)
+from camkit.toolpath.finish import FIRST_GUESS_FRACTION, initial_passes, strip_scallop
 from camkit.toolpath.stepover import effective_radius, profile_height, strip_width
 
 R = 0.3
@@ -98,14 +93,7 @@ def test_plane_measured_scallop_is_the_formula(tmp_path, h):
     s = surface_from_dict(PLANE)
     ps = initial_passes(s, "v", ((0.0, 1.0), (0.0, 1.0)), h, R, 5.0, 0.0, 1.0, 60.0, True)
     w = strip_width(h, R, 5.0, 0.0, 0.0)
-    # equal steps of the formula's strip (0.9 of it), stretched to land on the far edge
-    # where that saves the last short strip
-    step0 = FIRST_GUESS_FRACTION * w / 4.0
-    k = int(np.floor(1.0 / step0))
-    steps = np.diff(ps)
-    assert np.allclose(steps, steps[0]) and ps[0] == 0.0 and ps[-1] == 1.0
-    assert len(steps) == (k if 1.0 <= MAX_STRETCH * k * step0 else k + 1)
-    assert step0 * (1 - 1e-12) <= steps[0] <= MAX_STRETCH * step0
+    assert np.allclose(np.diff(ps)[:-1] * 4.0, FIRST_GUESS_FRACTION * w)
     pair = (0.3, 0.3 + w / 4.0)                      # one formula strip apart
     res = _planned(tmp_path, PLANE, pair)
     assert all(np.allclose(o.result.cls.lead, 5.0) for o in res.passes)
@@ -116,7 +104,7 @@ def test_plane_measured_scallop_is_the_formula(tmp_path, h):
 
 
 @pytest.mark.parametrize("sign, lead", [(1.0, 5.0), (-1.0, 12.0)], ids=["convex", "concave"])
-def test_cylinder_measured_scallop_is_the_formula(tmp_path, monkeypatch, sign, lead):
+def test_cylinder_measured_scallop_is_the_formula(tmp_path, sign, lead):
     """A cylinder of radius 2 across the feed (straight along it), machined from outside
     (convex) or inside (concave): the measured cusp between passes one formula strip
     apart matches h closely. Inside, the lead is 12 deg (the rim's profile,
@@ -128,8 +116,6 @@ def test_cylinder_measured_scallop_is_the_formula(tmp_path, monkeypatch, sign, l
     from camkit.toolpath.frames import tool_side_sign
     side = tool_side_sign(s)
     errors = []
-    import camkit.toolpath.finish as finish
-    monkeypatch.setattr(finish, "MAX_STRETCH", 1.0)    # the formula's steps, unstretched
     for h in (1e-3, 2.5e-4):
         ps = initial_passes(s, "v", ((0.3, 0.7), (0.0, 1.0)), h, R, lead, 0.0, side, 60.0, True)
         pair = (ps[1], ps[1] + (ps[2] - ps[1]) / FIRST_GUESS_FRACTION)   # one formula strip

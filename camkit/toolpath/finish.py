@@ -31,7 +31,7 @@ from camkit.verify.fitness import swept_deviation
 
 __all__ = ["initial_passes", "strip_scallop", "Strip", "next_scallop_curve", "fixed_parameter",
            "blend_curves", "blend_trimmed", "trimmed", "ALONG_SAMPLES", "ACROSS_SAMPLES",
-           "MAX_INITIAL_PASSES", "FIRST_GUESS_FRACTION", "MAX_STRETCH"]
+           "MAX_INITIAL_PASSES", "FIRST_GUESS_FRACTION"]
 
 #: Samples along each pass of the first guess, and along / across each measured strip.
 ALONG_SAMPLES = 64
@@ -41,9 +41,6 @@ ACROSS_SAMPLES = 9
 #: changing across the strip, and what the passes leave along themselves there (at most
 #: ``FINISH_DEVIATION_SHARE`` of ``h``).
 FIRST_GUESS_FRACTION = 0.9
-#: The first guess's steps are stretched by at most this factor where that saves the
-#: last, short strip (the cusps grow by its square: 0.81 h -> 0.89 h at most on a plane).
-MAX_STRETCH = 1.05
 #: The cusp between two passes peaks between the grid points: around the ``PEAK_POINTS``
 #: highest a ``PEAK_GRID`` square of points one grid step either way is measured, then
 #: around each best one again ``PEAK_SHRINK`` times closer, ``PEAK_ROUNDS`` rounds.
@@ -140,13 +137,7 @@ def initial_passes(surface, direction, region, scallop, radius, lead, tilt, side
         if len(out) > MAX_INITIAL_PASSES:
             raise ValueError(f"more than {MAX_INITIAL_PASSES} passes for scallop {scallop:g}")
         out.append(min(pb, p + step))
-    out = np.array(out)
-    # the last step is what is left of the region: where stretching every step a little
-    # lands the last full one on the far edge, that pass is saved
-    if len(out) >= 3 and (pb - pa) <= MAX_STRETCH * (out[-2] - pa):
-        out = pa + (out[:-1] - pa) * ((pb - pa) / (out[-2] - pa))
-        out[-1] = pb
-    return out
+    return np.array(out)
 
 
 @dataclass(frozen=True, eq=False)
