@@ -18,20 +18,40 @@ PLANE = {"name": "plane", "type": "bezier", "degree": [1, 1],
          "control_points": [[[0, 0, 0], [0, 4, 0]], [[4, 0, 0], [4, 4, 0]]]}
 
 
-def _rim_width(h, lead, tilt, kappa, samples=2_000_001):
+def _rim_width(h, lead, tilt, kappa, samples=400_001):
     """Independent route to the strip width: the cutter placed on the local frame by
-    Eq. (10) (``cutter_poses``), its rim sampled densely, and the two crossings of
-    ``z + kappa y^2 / 2 = h`` nearest the CC point, one on each side."""
+    Eq. (10) (``cutter_poses``), its rim sampled and projected along the feed, the lower
+    chain of the projection's convex hull as the swept profile; the surface the circle of
+    curvature ``kappa`` across the feed. Returns the arc length of the set of surface
+    points around the CC point whose point ``h`` up the normal is on or above the
+    profile (found on a fine grid of arc lengths)."""
+    from scipy.spatial import ConvexHull
+
     from camkit.geometry import dualquat as dqm
     from camkit.toolpath.frames import cutter_poses
     pose = cutter_poses(np.zeros(3), np.eye(3), lead, tilt, R)
     t = np.linspace(0.0, 2.0 * np.pi, samples)
     rim = dqm.dq_transform_points(pose, np.stack([R * np.cos(t), R * np.sin(t), 0 * t], 1))
     assert rim[:, 2].min() > -1e-12                          # the CC point is the lowest
-    g = rim[:, 2] + 0.5 * kappa * rim[:, 1] ** 2 - h
-    i = np.flatnonzero(np.sign(g[:-1]) != np.sign(g[1:]))
-    y = rim[i, 1] - g[i] * (rim[i + 1, 1] - rim[i, 1]) / (g[i + 1] - g[i])
-    return y[y > 0].min() - y[y < 0].max()
+    yz = rim[:, 1:]
+    hull = yz[ConvexHull(yz).vertices]
+    lo_i, hi_i = np.argmin(hull[:, 0]), np.argmax(hull[:, 0])
+    chain = np.roll(hull, -lo_i, axis=0)                     # counter-clockwise from the left
+    chain = chain[:(hi_i - lo_i) % len(hull) + 1]            # ... to the right: the lower chain
+    s = np.linspace(-2 * R, 2 * R, 400_001)
+    if kappa == 0.0:
+        sy, sz, ny, nz = s, 0 * s, 0 * s, 1 + 0 * s
+    else:
+        sy, sz = np.sin(kappa * s) / kappa, (np.cos(kappa * s) - 1) / kappa
+        ny, nz = np.sin(kappa * s), np.cos(kappa * s)
+    py, pz = sy + h * ny, sz + h * nz
+    inside = (py >= chain[0, 0]) & (py <= chain[-1, 0]) & \
+        (pz >= np.interp(py, chain[:, 0], chain[:, 1]))
+    i0 = np.argmin(np.abs(s))
+    assert inside[i0]
+    right = i0 + np.argmax(~inside[i0:]) if (~inside[i0:]).any() else len(s) - 1
+    left = i0 - np.argmax(~inside[:i0 + 1][::-1]) if (~inside[:i0 + 1]).any() else 0
+    return s[right] - s[left]
 
 
 def test_effective_radius_cases():
@@ -50,11 +70,15 @@ def test_effective_radius_cases():
 
 @pytest.mark.parametrize("h, lead, tilt, kappa", [
     (0.01, 5.0, 0.0, 0.0), (1e-3, 5.0, 0.0, 0.0), (4e-3, 30.0, 40.0, 0.7),
-    (2e-3, 12.0, -15.0, -0.4), (1e-3, 60.0, 10.0, 1.5), (5e-3, 8.0, 25.0, 0.0)])
+    (2e-3, 12.0, -15.0, -0.4), (1e-3, 60.0, 10.0, 1.5), (5e-3, 8.0, 25.0, 0.0),
+    (0.029, 66.0, 10.5, 2.69 / R), (0.01, 20.0, 0.0, -1.0), (3e-3, 45.0, -30.0, 3.0)])
 def test_strip_width_is_the_rim_chord_of_the_placed_cutter(h, lead, tilt, kappa):
-    """The width of ``{G <= h}`` against the rim of the cutter placed by Eq. (10)."""
-    assert strip_width(h, R, lead, tilt, kappa) == pytest.approx(_rim_width(h, lead, tilt, kappa),
-                                                                 rel=1e-7)
+    """The arc length of the surface points left within ``h``, against the rim of the
+    cutter placed by Eq. (10) over the exact circle of curvature ``kappa`` (a cylinder
+    along the feed; the worst convex case of a review, where the second-order surface
+    model was 13 % too wide, among them)."""
+    got = strip_width(h, R, lead, tilt, kappa)
+    assert got == pytest.approx(_rim_width(h, lead, tilt, kappa), abs=4e-5, rel=2e-4)
 
 
 def test_strip_width_lead_only_closed_form_and_second_order():
@@ -106,9 +130,10 @@ def test_plane_measured_scallop_is_the_formula(tmp_path, h):
 @pytest.mark.parametrize("sign, lead", [(1.0, 5.0), (-1.0, 12.0)], ids=["convex", "concave"])
 def test_cylinder_measured_scallop_is_the_formula(tmp_path, sign, lead):
     """A cylinder of radius 2 across the feed (straight along it), machined from outside
-    (convex) or inside (concave): the measured cusp between passes one formula strip
-    apart matches h closely. Inside, the lead is 12 deg (the rim's profile,
-    R / sin(lead) = 1.44, must be tighter than the trough's 2, or the rim gouges)."""
+    (convex) or inside (concave): the measured cusp between passes one strip width apart
+    (along the surface) is h: the width is exact on a cylinder along the feed. Inside,
+    the lead is 12 deg (the rim's profile, R / sin(lead) = 1.44, must be tighter than
+    the trough's 2, or the rim gouges)."""
     cyl = surfaces.concave_cylinder(R=2.0, length=3.0, half_angle_deg=30.0)
     if sign > 0:  # the same trough turned over: the tool above its outside
         cyl = {**cyl, "control_points": [[[x, y, -z] for x, y, z in row] for row in cyl["control_points"]]}
@@ -116,18 +141,25 @@ def test_cylinder_measured_scallop_is_the_formula(tmp_path, sign, lead):
     from camkit.toolpath.frames import tool_side_sign
     side = tool_side_sign(s)
     errors = []
+    # arc length across the trough (along u, at any v): dense cumulative, to place the
+    # second pass exactly one strip width along the surface from the first
+    uu = np.linspace(0.0, 1.0, 200_001)
+    pts = s.evaluate(uu, np.zeros_like(uu))
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
     for h in (1e-3, 2.5e-4):
         ps = initial_passes(s, "v", ((0.3, 0.7), (0.0, 1.0)), h, R, lead, 0.0, side, 60.0, True)
-        pair = (ps[1], ps[1] + (ps[2] - ps[1]) / FIRST_GUESS_FRACTION)   # one formula strip
+        w = float(strip_width(h, R, lead, 0.0, sign * 0.5))         # curvature 1/2, signed
+        pair = (ps[1], float(np.interp(np.interp(ps[1], uu, arc) + w, arc, uu)))
         res = _planned(tmp_path, cyl, pair, lead=lead)
         assert all(np.allclose(o.result.cls.lead, lead) for o in res.passes)
         st = strip_scallop(s, "v", side, R, *pair, [o.result for o in res.passes])
         sc = st.scallop
         assert st.reached == st.points
-        errors.append(abs(sc - h) / h)
-    # the profile is exact, the surface second order (its curvature across the feed):
-    # the relative error is small and falls with h (with the width, about 2x here)
-    assert errors[0] < 0.01 and errors[1] < errors[0] / 1.5, errors
+        errors.append((sc - h) / h)
+    # exact on a cylinder along the feed (the profile and the circle are the surface's):
+    # the measured cusp is h, from below by the peak search's resolution (it takes the
+    # largest of sampled points), never above
+    assert all(-3e-3 < e <= 1e-9 for e in errors), errors
 
 
 @pytest.mark.slow

@@ -16,19 +16,18 @@ the lowest point of each chord ``y = const``), its radius of curvature at the CC
 
 Two neighbouring passes ``w`` apart on a surface whose normal curvature across the feed
 is ``kappa`` (positive where the surface bends away from the tool, convex) leave between
-them the material under the crossing of their profiles. Measured from the surface, a
-profile stands ``G(y) = z(y) + kappa y^2 / 2`` above it (second order in the surface,
-exact in the cutter), and the neighbour's profile is the same shifted by ``w``. The cusp
-is at most ``h`` exactly when the neighbour's CC point lies within the set
-``{y : G(y) <= h}`` around the CC point, so the widest spacing is that set's width::
-
-    w(h) = y_+(h) - y_-(h),   G(y_+) = G(y_-) = h,   y_- < 0 < y_+
-
-(a tilted profile is not symmetric: the cusp is not half way). To second order this is
-the osculating-circle formula ``w = sqrt(8 h / (1 / R_e + kappa))``, which overestimates
-the width where ``h`` is not small against the profile's depth ``R sin(lambda)`` (11 %
-for ``R = 0.3``, lead 5 deg and ``h = 0.01``). The planner uses the width as a first
-guess and measures the cusp on the exact swept surfaces (:mod:`camkit.toolpath.finish`).
+them the material under the crossing of their profiles. Across the feed the surface is
+taken as its circle of curvature (exact for a cylinder along the feed, second order
+elsewhere), on which the neighbour is this pass turned about the circle's centre, so the
+cusp is at most ``h`` exactly when the neighbour's CC point lies within the set of
+surface points left within ``h`` by this pass (those whose point ``h`` up the normal the
+cutter sweeps). The widest spacing is that set's arc length, :func:`strip_width` (a
+tilted profile is not symmetric: the cusp is not half way). On a plane it is the width of
+``{y : z(y) <= h}``; to second order it is the osculating-circle formula
+``w = sqrt(8 h / (1 / R_e + kappa))``, which overestimates the width where ``h`` is not
+small against the profile's depth ``R sin(lambda)`` (11 % for ``R = 0.3``, lead 5 deg and
+``h = 0.01``). The planner uses the width as a first guess and measures the cusp on the
+exact swept surfaces (:mod:`camkit.toolpath.finish`).
 """
 from __future__ import annotations
 
@@ -102,8 +101,19 @@ def profile_height(y, radius, lead_deg, tilt_deg):
 
 
 def strip_width(scallop, radius, lead_deg, tilt_deg, kappa):
-    """Widest pass spacing for the scallop height ``h``: the width of
-    ``{y : z(y) + kappa y^2 / 2 <= h}`` around the CC point (module docstring).
+    """Widest pass spacing for the scallop height ``h`` on a surface that is, across the
+    feed, the circle of curvature ``kappa`` (exact for a cylinder along the feed; module
+    docstring).
+
+    The surface point at arc length ``s`` from the CC point is
+    ``S(s) = (sin(k s) / k, (cos(k s) - 1) / k)`` in ``(y, z)`` (``k = kappa``, the tool
+    above), its normal ``N(s) = (sin(k s), cos(k s))``; at most ``h`` is left there iff
+    ``S + h N`` lies in the region the cutter sweeps (on or above the profile ``z(y)``,
+    within the disc's extent). The neighbouring pass is this one turned about the
+    circle's centre by ``k w`` (a cylinder looks the same from every pass), so the cusp
+    is at most ``h`` iff ``w`` is at most the arc length of the set of such ``s`` around
+    the CC point: that is the width returned (to second order the width of
+    ``{y : z(y) + kappa y^2 / 2 <= h}``).
 
     Parameters
     ----------
@@ -118,14 +128,17 @@ def strip_width(scallop, radius, lead_deg, tilt_deg, kappa):
     Returns
     -------
     ndarray
-        Spacing, at most the disc's extent across the feed (``<= 2 R``): where the set
-        reaches the disc's edge on a side (a flat bottom, or a concave surface tighter
-        than the profile, where the profile gouges before it scallops, which the
-        planner's checks decide) it ends there. NaN where ``kappa`` is not finite.
+        Spacing (arc length), at most the disc's extent across the feed (``<= 2 R``):
+        where the set reaches the disc's edge on a side (a flat bottom, or a concave
+        surface tighter than the profile, where the profile gouges before it scallops,
+        which the planner's checks decide) it ends there. NaN where ``kappa`` or ``h``
+        is not finite.
     """
     kappa = np.asarray(kappa, dtype=float)
     depth, cs, co, n, shift = _profile(radius, lead_deg, tilt_deg)
     shape = np.broadcast_shapes(kappa.shape, depth.shape)
+    finite = np.isfinite(kappa) & np.isfinite(scallop)
+    kappa = np.where(finite, kappa, 0.0)
     depth, cs, co, n, shift, kappa = (np.broadcast_to(x, shape)[..., None]
                                       for x in (depth, cs, co, n, shift, kappa))
     t = np.arange(PROFILE_SAMPLES + 1) / PROFILE_SAMPLES         # fractions out to the edge
@@ -133,18 +146,25 @@ def strip_width(scallop, radius, lead_deg, tilt_deg, kappa):
     for sign in (1.0, -1.0):
         edge = radius * n - sign * shift                          # the disc's extent this side
 
-        def gap(d, sign=sign):
-            """``G`` at the distance ``d`` from the CC point on this side."""
-            y = sign * d
-            a = np.clip((y + shift) / (radius * n), -1.0, 1.0)
-            return depth * (1.0 - a * cs / n - np.sqrt(1.0 - a * a) * co / n) + 0.5 * kappa * y * y
+        def left_over(d, sign=sign):
+            """More than ``h`` left at the arc length ``d`` from the CC point this side."""
+            s_ = sign * d
+            ks = kappa * s_
+            # sin(ks) / k and (cos(ks) - 1) / k without dividing by a small k
+            py = s_ * np.sinc(ks / np.pi) + scallop * np.sin(ks)
+            pz = -0.5 * kappa * s_ * s_ * np.sinc(ks / (2.0 * np.pi)) ** 2 \
+                + scallop * np.cos(ks)
+            a = (py + shift) / (radius * n)
+            ac = np.clip(a, -1.0, 1.0)
+            z = depth * (1.0 - ac * cs / n - np.sqrt(1.0 - ac * ac) * co / n)
+            return (np.abs(a) > 1.0) | (z > pz)
 
-        over = gap(edge * t) > scallop
-        j = np.maximum(np.argmax(over, axis=-1)[..., None], 1)    # first sample above h
-        hi, lo = edge * t[j], edge * t[j - 1]                     # (G = 0 at the CC point)
+        over = left_over(edge * t)
+        j = np.maximum(np.argmax(over, axis=-1)[..., None], 1)    # first sample over h
+        hi, lo = edge * t[j], edge * t[j - 1]                     # (none at the CC point)
         for _ in range(BISECTIONS):
             mid = 0.5 * (lo + hi)
-            above = gap(mid) > scallop
+            above = left_over(mid)
             lo, hi = np.where(above, lo, mid), np.where(above, mid, hi)
         width += np.where(over.any(axis=-1, keepdims=True), 0.5 * (lo + hi), edge)[..., 0]
-    return np.where(np.isfinite(kappa[..., 0]), width, np.nan)
+    return np.where(np.broadcast_to(finite, shape), width, np.nan)
