@@ -340,14 +340,14 @@ def _operation(ctx: Ctx, data) -> OperationSpec:
     # machine's interpolation keeps a quarter of the gouge tolerance: at most half of it
     gouge_high = tolerance if stepover is None else \
         min(tolerance, 2.0 * FINISH_DEVIATION_SHARE * stepover)
-    if stepover is not None and "gouge_tolerance" in d and is_number(d["gouge_tolerance"]) \
-            and float(d["gouge_tolerance"]) > gouge_high >= 0 and gouge_high < tolerance:
+    gouge = num("gouge_tolerance", min(_OP["gouge_tolerance"], gouge_high),
+                low=0.0, low_open=True, high=tolerance)
+    if gouge > gouge_high:
         raise ctx.error("operation.gouge_tolerance",
-                        f"{float(d['gouge_tolerance']):g} is above {gouge_high:g}, half the "
-                        f"scallop {stepover:g}: each pass may leave a quarter of the scallop "
-                        f"along itself, and the machine's interpolation between GOTOs keeps a "
-                        f"quarter of the gouge tolerance of that; give gouge_tolerance <= "
-                        f"{gouge_high:g}")
+                        f"{gouge:g} is above {gouge_high:g}, half the scallop {stepover:g}: "
+                        f"each pass may leave a quarter of the scallop along itself, and the "
+                        f"machine's interpolation between GOTOs keeps a quarter of the gouge "
+                        f"tolerance of that; give gouge_tolerance <= {gouge_high:g}")
     lead = num("lead", low=0.0, **angle)
     tilt = num("tilt", low=-MAX_ANGLE_DEG, low_open=True, **angle)
     return OperationSpec(
@@ -356,8 +356,7 @@ def _operation(ctx: Ctx, data) -> OperationSpec:
         passes=_passes(ctx, d),
         cc_tolerance=num("cc_tolerance", **pos),
         tolerance=tolerance,
-        gouge_tolerance=num("gouge_tolerance", min(_OP["gouge_tolerance"], gouge_high),
-                            low=0.0, low_open=True, high=gouge_high),
+        gouge_tolerance=gouge,
         lead=lead,
         tilt=tilt,
         max_lead=num("max_lead", max(_OP["max_lead"], lead), low=lead, **angle),

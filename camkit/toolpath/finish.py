@@ -26,6 +26,7 @@ import numpy as np
 
 from camkit.toolpath.cc_points import curve_length
 from camkit.toolpath.frames import ACROSS_DEGREE, AcrossCurve, PassCurve
+from camkit.toolpath.orientation import local_min_lead
 from camkit.toolpath.stepover import strip_width
 from camkit.verify.fitness import swept_deviation
 
@@ -110,7 +111,6 @@ def initial_passes(surface, direction, region, scallop, radius, lead, tilt, side
         (the largest any of its CC points needs), so the strip is taken with the largest
         predicted lead of the pass at every sample; else each sample's own.
     """
-    from camkit.toolpath.orientation import local_min_lead
     (pa, pb), (wa, wb) = region if direction == "v" else region[::-1]
     w = np.linspace(wa, wb, ALONG_SAMPLES)
     out = [pa]

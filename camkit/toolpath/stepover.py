@@ -35,9 +35,10 @@ import numpy as np
 
 __all__ = ["effective_radius", "profile_height", "strip_width", "PROFILE_SAMPLES", "BISECTIONS"]
 
-#: Samples of the profile on each side of the CC point at which the first crossing of
-#: ``G(y) = h`` is bracketed (``G`` need not be monotone on a concave surface), and the
-#: bisections that then find it (the bracket shrinks to ``2^-BISECTIONS`` of a sample).
+#: Samples of arc length on each side of the CC point at which the first surface point
+#: left more than ``h`` is bracketed (the material left need not grow monotonically on a
+#: concave surface), and the bisections that then find it (the bracket shrinks to
+#: ``2^-BISECTIONS`` of a sample).
 PROFILE_SAMPLES = 256
 BISECTIONS = 30
 
@@ -77,6 +78,14 @@ def _profile(radius, lead_deg, tilt_deg):
     return radius * np.sin(lam), cs, co, n, radius * cs
 
 
+def _height(y, radius, depth, cs, co, n, shift):
+    """``(z(y), |a| <= 1)`` from the constants of :func:`_profile`: the profile's height
+    (``a`` clipped to the disc's extent) and whether ``y`` lies within that extent."""
+    a = (y + shift) / (radius * n)
+    ac = np.clip(a, -1.0, 1.0)
+    return depth * (1.0 - ac * cs / n - np.sqrt(1.0 - ac * ac) * co / n), np.abs(a) <= 1.0
+
+
 def profile_height(y, radius, lead_deg, tilt_deg):
     """Height above the CC point of the cross-feed cutting profile (module docstring).
 
@@ -93,11 +102,9 @@ def profile_height(y, radius, lead_deg, tilt_deg):
     ndarray
         ``z(y)``; ``inf`` beyond the disc's extent across the feed.
     """
-    depth, cs, co, n, shift = _profile(radius, lead_deg, tilt_deg)
-    a = (np.asarray(y, dtype=float) + shift) / (radius * n)
-    with np.errstate(invalid="ignore"):
-        z = depth * (1.0 - a * cs / n - np.sqrt(1.0 - a * a) * co / n)
-    return np.where(np.abs(a) <= 1.0, z, np.inf)
+    z, within = _height(np.asarray(y, dtype=float), radius,
+                        *_profile(radius, lead_deg, tilt_deg))
+    return np.where(within, z, np.inf)
 
 
 def strip_width(scallop, radius, lead_deg, tilt_deg, kappa):
@@ -154,10 +161,8 @@ def strip_width(scallop, radius, lead_deg, tilt_deg, kappa):
             py = s_ * np.sinc(ks / np.pi) + scallop * np.sin(ks)
             pz = -0.5 * kappa * s_ * s_ * np.sinc(ks / (2.0 * np.pi)) ** 2 \
                 + scallop * np.cos(ks)
-            a = (py + shift) / (radius * n)
-            ac = np.clip(a, -1.0, 1.0)
-            z = depth * (1.0 - ac * cs / n - np.sqrt(1.0 - ac * ac) * co / n)
-            return (np.abs(a) > 1.0) | (z > pz)
+            z, within = _height(py, radius, depth, cs, co, n, shift)
+            return ~within | (z > pz)
 
         over = left_over(edge * t)
         j = np.maximum(np.argmax(over, axis=-1)[..., None], 1)    # first sample over h
