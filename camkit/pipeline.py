@@ -34,7 +34,7 @@ from camkit.io.pipeline_config import PipelineConfig, load_pipeline, pipeline_fr
 from camkit.io.surface_file import load_model, load_surface
 from camkit.machine.post import check_rapids, machine_summary, program_passes
 from camkit.machine.program import MODELS, MachinePass, machine_pass
-from camkit.motion.linear import machine_samples
+from camkit.motion.linear import machine_samples, translated_motion
 from camkit.toolpath.cc_points import curve_length
 from camkit.toolpath.finish import (
     MAX_INITIAL_PASSES,
@@ -46,7 +46,15 @@ from camkit.toolpath.finish import (
 )
 from camkit.toolpath.frames import AcrossCurve, PassCurve, tool_side_sign
 from camkit.toolpath.interpolation import RationalInterpolation
-from camkit.toolpath.links import PassEnds, escape, pass_ends, plan_links
+from camkit.toolpath.links import (
+    APPROACH_ROUTES,
+    FINISH_ROUTES,
+    PassEnds,
+    cutting_run,
+    escape,
+    pass_ends,
+    plan_links,
+)
 from camkit.toolpath.orientation import OrientationRules
 from camkit.toolpath.plan import (
     CL_GOUGE_FRACTION,
@@ -465,11 +473,18 @@ def _link_args(ctx: RunContext):
             Limits(deviation=op.tolerance, gouge=op.gouge_tolerance), PASS_REACH * v.cutter.radius)
 
 
+def _end_routes(config: PipelineConfig):
+    """The approach and retract kinds to try, in order: a whole-surface finish's passes
+    end on the region's edge, which the tangent lead-out cuts (:data:`FINISH_ROUTES`)."""
+    return FINISH_ROUTES if config.operation.stepover is not None else APPROACH_ROUTES
+
+
 def _pass_ends(ctx: RunContext, result: PassResult, tips, axes) -> PassEnds | None:
     """The pass's checked approach and retract, or None where one has no clear route
     (:func:`camkit.toolpath.links.plan_links` then reports it, by the pass's place)."""
     try:
-        return pass_ends(_link_pass(ctx.verifier, result, tips, axes), *_link_args(ctx))
+        return pass_ends(_link_pass(ctx.verifier, result, tips, axes), *_link_args(ctx),
+                         routes=_end_routes(ctx.config))
     except InfeasibleError:
         return None
 
@@ -478,7 +493,7 @@ def _escape(ctx: RunContext, o: PassOutcome):
     """Why the tool cannot get from the safe plane into the pass ``o`` and back
     (:func:`camkit.toolpath.links.escape`), or None."""
     return escape(_link_pass(ctx.verifier, o.result, o.tips, o.axes), *_link_args(ctx),
-                  ends=o.ends)
+                  ends=o.ends, routes=_end_routes(ctx.config))
 
 
 def _pieces(curve: PassCurve, e: InfeasibleError, radius, grow=1.0):
@@ -740,7 +755,36 @@ def _strip_passes(ka, kb, klast, planned, shapes):
     if klast not in keys and any(isinstance(shapes[k[0]], AcrossCurve) and
                                  shapes[k[0]].span is not None for k in keys):
         keys.append(klast)
-    return [o.result for k in keys for o in planned[k]]
+    return [o for k in keys for o in planned[k]]
+
+
+def _leads(o: PassOutcome) -> tuple:
+    """The straight feed moves of ``o`` along the surface, as exact motions
+    (:func:`~camkit.motion.linear.translated_motion`): its tangent lead-in (the plunge
+    from the lead point to the first CL) and its lead-out (the retract's feed waypoint);
+    each only where its route is ``tangent``."""
+    if o.ends is None:
+        return ()
+    motion, out = o.result.motion, []
+    lo, hi = motion.domain
+    if o.ends.approach.kind == "tangent":
+        tip, _ = motion.tip_axis(lo)
+        d = tip - o.ends.approach.tips[-1]
+        start = translated_motion(motion.poses(lo), -d).poses(1.0)
+        out.append(translated_motion(start, d))
+    if o.ends.retract.feed:
+        tip, _ = motion.tip_axis(hi)
+        out.append(translated_motion(motion.poses(hi), o.ends.retract.tips[0] - tip))
+    return tuple(out)
+
+
+def _strip_args(ctx: RunContext, pa, pb, outcomes):
+    """The arguments of :func:`~camkit.toolpath.finish.strip_scallop` for the strip
+    between the passes' fixed parameters ``pa``, ``pb`` measured on ``outcomes``."""
+    op, v = ctx.config.operation, ctx.verifier
+    return (ctx.surface, op.direction, v.side, v.cutter.radius, pa, pb,
+            [_Cut(o.result.cls, o.result.motion) for o in outcomes],
+            [_leads(o) for o in outcomes])
 
 
 @dataclass(frozen=True)
@@ -755,9 +799,8 @@ def _measure_strips(ctx: RunContext, executor, pairs, cuts, shapes):
     """:func:`~camkit.toolpath.finish.strip_scallop` of each pair ``(ka, kb)`` of pass
     keys with the passes ``cuts`` of each, as tasks of ``executor`` when there is one
     and more than one strip (in this process the workers would wait meanwhile)."""
-    op, v = ctx.config.operation, ctx.verifier
-    args = [(ctx.surface, op.direction, v.side, v.cutter.radius, shapes[ka[0]], shapes[kb[0]],
-             [_Cut(r.cls, r.motion) for r in c]) for (ka, kb), c in zip(pairs, cuts, strict=True)]
+    args = [_strip_args(ctx, shapes[ka[0]], shapes[kb[0]], c)
+            for (ka, kb), c in zip(pairs, cuts, strict=True)]
     if executor is None or len(args) < 2:
         return [strip_scallop(*a) for a in args]
     return [f.result() for f in [executor.submit(strip_scallop, *a) for a in args]]
@@ -851,17 +894,18 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     # where the first or last pass could not be cut on the region's edge (skipped): the
     # strip from the edge to the nearest pass that was, measured against that pass alone
     if wanted and _gap(lo, shapes[wanted[0][0]], along) > MIN_PASS_GAP * span:
-        strips.append(strip_scallop(ctx.surface, op.direction, v.side, v.cutter.radius, lo,
-                                    shapes[wanted[0][0]], [o.result for o in planned[wanted[0]]]))
+        strips.append(strip_scallop(*_strip_args(ctx, lo, shapes[wanted[0][0]],
+                                                 planned[wanted[0]])))
     if wanted and _gap(shapes[wanted[-1][0]], hi, along) > MIN_PASS_GAP * span:
-        strips.append(strip_scallop(ctx.surface, op.direction, v.side, v.cutter.radius,
-                                    shapes[wanted[-1][0]], hi,
-                                    [o.result for o in planned[wanted[-1]]]))
+        strips.append(strip_scallop(*_strip_args(ctx, shapes[wanted[-1][0]], hi,
+                                                 planned[wanted[-1]])))
     worst = max(strips, key=lambda s_: s_.scallop) if strips else None
     reached, total = sum(s_.reached for s_ in strips), sum(s_.points for s_ in strips)
     missed = np.concatenate([s_.missed_uv for s_ in strips]) if strips else np.zeros((0, 2))
 
-    length = float(sum(np.linalg.norm(np.diff(o.tips, axis=0), axis=1).sum() for o in outcomes))
+    # the feed path: each pass's plunge, GOTOs and lead-out (chosen where it was planned)
+    length = float(sum(np.linalg.norm(np.diff(cutting_run(o.tips, o.axes, o.ends)[0],
+                                              axis=0), axis=1).sum() for o in outcomes))
     return outcomes, skipped, {
         "max_scallop": worst.scallop if worst else 0.0, "scallop_limit": h,
         "strategy": op.strategy,
@@ -935,7 +979,8 @@ def _plan_with(ctxs, executor, progress, stages: _Stages) -> Plan:
     if outcomes:
         t = time.perf_counter()
         limits = Limits(deviation=op.tolerance, gouge=op.gouge_tolerance)
-        routes, links = _links(verifiers, outcomes, config.output.rapid_clearance, limits)
+        routes, links = _links(verifiers, outcomes, config.output.rapid_clearance, limits,
+                               _end_routes(config))
         program, machine = (), None
         if config.output.gcode is not None:
             m, dialect = config.machine, config.output.gcode
@@ -951,12 +996,13 @@ def _plan_with(ctxs, executor, progress, stages: _Stages) -> Plan:
                 surfaces=surfaces, scallop_maps=scallop_maps)
 
 
-def _links(verifiers, outcomes, clearance, limits: Limits):
+def _links(verifiers, outcomes, clearance, limits: Limits, routes=APPROACH_ROUTES):
     """The checked non-cutting routes of the program (:func:`camkit.toolpath.links.plan_links`),
     each pass's with the verifier of its patch."""
     passes = [_link_pass(v, o.result, o.tips, o.axes) for v, o in zip(verifiers, outcomes, strict=True)]
     return plan_links(passes, list(verifiers), clearance, limits,
-                      PASS_REACH * verifiers[0].cutter.radius, ends=[o.ends for o in outcomes])
+                      PASS_REACH * verifiers[0].cutter.radius, ends=[o.ends for o in outcomes],
+                      routes=routes)
 
 
 def _pass_summary(o: PassOutcome):

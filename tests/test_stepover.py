@@ -233,7 +233,7 @@ def test_strips_measured_as_tasks_of_a_pool_are_those_measured_here(tmp_path):
     ctx = run_context(res.config)
     keys = [(float(o.result.at), False) for o in res.passes]
     pairs = list(zip(keys[:-1], keys[1:], strict=True))
-    cuts = [[a.result, b.result] for a, b in zip(res.passes[:-1], res.passes[1:], strict=True)]
+    cuts = [[a, b] for a, b in zip(res.passes[:-1], res.passes[1:], strict=True)]
     shapes = {k[0]: k[0] for k in keys}
     here = _measure_strips(ctx, None, pairs, cuts, shapes)
     with ProcessPoolExecutor(2) as ex:

@@ -78,8 +78,10 @@ def program_passes(outcomes, machine: Machine, routes) -> list[GcodePass]:
                        else first) for t, a in zip(prev.tips, prev.axes, strict=True)]
             before = np.vstack(rows + [before])
         r = o.result
-        out.append(GcodePass(f"{i}: {r.direction}={r.at:g}", approach[-1], j, retract[0],
-                             before=before.reshape(-1, 5), after=retract[1:].reshape(-1, 5)))
+        f = link.retract.feed   # the lead-out: cutting blocks at the last rotary angles
+        out.append(GcodePass(f"{i}: {r.direction}={r.at:g}", approach[-1],
+                             np.vstack([j, retract[:f]]), retract[f],
+                             before=before.reshape(-1, 5), after=retract[f + 1:].reshape(-1, 5)))
     return out
 
 

@@ -18,8 +18,11 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["machine_samples", "interpolate_tip_axis", "pose_matrices", "axis_frames", "PROBES",
-           "MAX_LEVEL", "SLERP_SMALL_SIN"]
+from camkit.geometry.dualquat import dq_from_rotation_translation, dq_mul
+from camkit.motion.rational_motion import RationalMotion
+
+__all__ = ["machine_samples", "interpolate_tip_axis", "pose_matrices", "axis_frames",
+           "translated_motion", "PROBES", "MAX_LEVEL", "SLERP_SMALL_SIN"]
 
 #: Fractions of each piece at which the interpolation error is probed.
 PROBES = np.array([0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875])
@@ -32,6 +35,31 @@ SLERP_SMALL_SIN = 1e-12
 
 def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def translated_motion(pose, d):
+    """The straight move from ``pose`` by ``d``, orientation kept, as an exact motion.
+
+    The degree-1 Bezier curve of dual quaternions from ``D`` to ``T(d) D`` (``T(d) =
+    [1, d / 2]`` the translation, Eq. 4) is ``(1 + t T'(d)) D`` with ``T'(d) = [0, d / 2]``:
+    at every ``t`` a unit dual quaternion, the pose ``D`` moved by ``t d``. The tip moves
+    on the line and the axis stays: the machine's linear move at a constant axis.
+
+    Parameters
+    ----------
+    pose : (8,) array_like
+        Unit dual quaternion of the start pose.
+    d : (3,) array_like
+        Translation (model units).
+
+    Returns
+    -------
+    RationalMotion
+        One segment over ``[0, 1]``.
+    """
+    pose = np.asarray(pose, dtype=float)
+    moved = dq_mul(dq_from_rotation_translation(np.array([0.0, 0.0, 0.0, 1.0]), d), pose)
+    return RationalMotion(np.array([0.0, 1.0]), np.stack([pose, moved])[None])
 
 
 def interpolate_tip_axis(tip_a, axis_a, tip_b, axis_b, s):

@@ -12,8 +12,9 @@ Written layout::
                             first tip + rapid_clearance * first axis)
       FEDRAT/<feedrate>
       GOTO/<tip_0> ... GOTO/<tip_m-1>   at feed (the first one is the plunge)
+      GOTO/<lead-out>       the retract's feed waypoints (the tangent lead-out), at feed
       RAPID
-      GOTO/<retract>        each waypoint of the retract (rapid; by default one,
+      GOTO/<retract>        each other waypoint of the retract (rapid; by default one,
                             last tip + rapid_clearance * last axis)
       RAPID
       GOTO/<link>           each waypoint of the link to the next pass (rapid; by
@@ -161,16 +162,19 @@ def write_apt(path, name: str, units: str, cutter_diameter: float, passes,
         raise ValueError(f"links: {len(links)} given for {len(passes)} passes")
     feed = f"FEDRAT/{_short(float(feedrate))}"
 
-    def rapids(route):
+    def rapids(route, skip=0):
         out = []
-        for t, a in zip(route.tips, route.axes, strict=True):
+        for t, a in zip(route.tips[skip:], route.axes[skip:], strict=True):
             out += ["RAPID", format_goto(t, a)]
         return out
 
     for (tips, axes), link in zip(passes, links, strict=True):
         lines += rapids(link.approach) + [feed]
         lines += [format_goto(t, a) for t, a in zip(tips, axes, strict=True)]
-        lines += rapids(link.retract)
+        f = link.retract.feed
+        lines += [format_goto(t, a) for t, a in zip(link.retract.tips[:f], link.retract.axes[:f],
+                                                     strict=True)]
+        lines += rapids(link.retract, f)
         if link.to_next is not None:
             lines += rapids(link.to_next)
     lines.append("FINI")
@@ -230,6 +234,19 @@ class AptProgram:
         """``[(tips (m, 3), axes (m, 3)), ...]``, one per pass."""
         return [(np.array([m.tip for m in p]), np.array([m.axis for m in p]))
                 for p in self.passes]
+
+    def feed_runs(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The cut of each pass: :meth:`pass_arrays` with the point its first move (the
+        plunge, at feed) starts from put first, where a move comes before it."""
+        index = {id(m): i for i, m in enumerate(self.moves)}
+        out = []
+        for (tips, axes), p in zip(self.pass_arrays(), self.passes, strict=True):
+            i = index[id(p[0])]
+            if i > 0:
+                tips = np.vstack([self.moves[i - 1].tip, tips])
+                axes = np.vstack([self.moves[i - 1].axis, axes])
+            out.append((tips, axes))
+        return out
 
 
 def _records(text: str):

@@ -26,6 +26,7 @@ from camkit.removal.simulate import machine
 from camkit.removal.stock import box_stock, offset_stock, stl_stock
 from camkit.report.html import verdict, write_index, write_report
 from camkit.toolpath.frames import PassCurve, tool_side_sign
+from camkit.toolpath.links import cutting_run
 
 __all__ = ["verify_apt", "report_run", "make_stock", "simulate_and_compare",
            "VERIFY_FORMAT"]
@@ -135,7 +136,8 @@ def verify_apt(surface_path, apt_path, radius, length, stock=None, out_dir=None,
     surface_path : path or dict
         The surface file (FORMATS.md).
     apt_path : path
-        The APT program (GOTO/x,y,z,i,j,k; RAPID moves are not cut).
+        The APT program (GOTO/x,y,z,i,j,k; RAPID moves are not cut, every other
+        move is: a pass's plunge from the rapid point before it included).
     radius, length : float
         The flat-end cutter.
     stock : None, "offset", "box" or an STL path
@@ -183,8 +185,8 @@ def verify_apt(surface_path, apt_path, radius, length, stock=None, out_dir=None,
         band = comparison_band(tolerance, gouge_tolerance, radius)
     band = _positive("band", band)
     stock_m, stock_desc = make_stock(surface, side, stock, margin, radius)
-    sim_res, dmap = simulate_and_compare(surface, side, stock_m, passes, radius, length,
-                                         band=band, gouge_tolerance=gouge_tolerance,
+    sim_res, dmap = simulate_and_compare(surface, side, stock_m, program.feed_runs(), radius,
+                                         length, band=band, gouge_tolerance=gouge_tolerance,
                                          tolerance=tolerance, grid=grid,
                                          progress=progress, **sim)
     moves = [p for p in program.passes if len(p)]
@@ -353,7 +355,10 @@ def _report_surface(result, surface, passes_shown, target, stock, margin, band, 
         stock_desc = dict(stock_desc, note="the offset stock failed on this patch (a pole)")
     cut = passes_shown if near is None else near
     passes = [(np.asarray(p.tips, float), np.asarray(p.axes, float)) for p in cut]
-    sim_res, dmap = simulate_and_compare(surface, side, stock_m, passes, radius, length,
+    # what is cut: each pass's feed moves, its plunge and lead-out included
+    routes_of = dict(zip(map(id, result.passes), getattr(result, "routes", ()) or (), strict=False))
+    runs = [cutting_run(p.tips, p.axes, routes_of.get(id(p))) for p in cut]
+    sim_res, dmap = simulate_and_compare(surface, side, stock_m, runs, radius, length,
                                          band=band, gouge_tolerance=gt, tolerance=tol,
                                          grid=grid, progress=progress, **sim)
     views = []

@@ -52,6 +52,9 @@ PEAK_SHRINK = 4.0
 #: The running range left unmeasured at each pass end (the lead-in/out's cutter radius)
 #: is at most this fraction of the pass.
 END_TRIM_MAX = 0.25
+#: Motion parameters from which a lead-in's or lead-out's swept disc is intersected with
+#: each normal (the move is straight: the lowest of these answers).
+LEAD_SEEDS = (0.0, 0.5, 1.0)
 #: Where a pass lies on a pole, its strip is estimated this fraction of the region
 #: beside it.
 POLE_PROBE = 1e-3
@@ -183,16 +186,24 @@ def fixed_parameter(c, s):
     return np.full_like(s, float(c)) if isinstance(c, (int, float, np.floating)) else c(s)
 
 
-def strip_scallop(surface, direction, side, radius, pa, pb, results):
+def strip_scallop(surface, direction, side, radius, pa, pb, results, leads=None):
     """Largest material left between two planned passes at ``pa < pb`` (or beside one:
     the strip from a region's edge to its first or last pass).
 
     ``pa``, ``pb``: the passes' fixed parameters, floats or :class:`AcrossCurve` (curved
     passes; the strip is then the points ``p = pa(s) + f (pb(s) - pa(s))``, ``0 < f < 1``).
     ``results``: the passes' ``PassResult`` (motion and CLs), the along-range the widest
-    of theirs. Returns a :class:`Strip`: the scallop is the largest over the points some
+    of theirs. ``leads``: one per result, the straight motions of its feed lead-in and
+    lead-out along the surface (:func:`camkit.motion.linear.translated_motion`; empty:
+    none). Returns a :class:`Strip`: the scallop is the largest over the points some
     pass reaches, the points no pass reaches are counted apart.
+
+    A pass's disc trails its CC point by up to a diameter (Eq. 10), and the region's
+    edge need not be square to the feed: where a pass has no lead-in and lead-out at
+    feed, the last cutter radius of each end is left out of the measure (``end_trim``);
+    with every pass led in and out, the strip is measured to the region's edge.
     """
+    leads = [()] * len(results) if leads is None else [tuple(x) for x in leads]
     f = (np.arange(ACROSS_SAMPLES) + 1) / (ACROSS_SAMPLES + 1)
     # the surface parameter along each pass at its CLs, increasing (a pass cut against the
     # parameter, ``order: zigzag``, has its CLs the other way round)
@@ -203,7 +214,7 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results):
         along.append((ws, knots) if ws[0] <= ws[-1] else (ws[::-1], knots[::-1]))
     w0, w1 = min(a[0][0] for a in along), max(a[0][-1] for a in along)  # trimmed: the widest
     # a pass starts and ends with its CC point on the boundary, where the rim beside the
-    # CC point lags behind it: the last cutter radius of each end is the lead-in/out's
+    # CC point lags behind it: without a lead-out, the last cutter radius of each end
     ends = np.array([w0, w1])
     u_e, v_e = ((fixed_parameter(pa, ends), ends) if direction == "v" else
                 (ends, fixed_parameter(pa, ends)))
@@ -212,6 +223,8 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results):
     # (at most END_TRIM_MAX of the pass each: a pass shorter than the cutter's diameter is
     # measured over its middle half)
     trim = np.minimum(radius / speed, END_TRIM_MAX * (w1 - w0))
+    if all(len(x) == 2 for x in leads):
+        trim = np.zeros(2)
     w = np.linspace(w0 + trim[0], w1 - trim[1], ALONG_SAMPLES)
     lo, hi = fixed_parameter(pa, w), fixed_parameter(pb, w)
     P = lo[None, :] + f[:, None] * (hi - lo)[None, :]
@@ -231,6 +244,10 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results):
         for r, (ws, knots) in zip(results, along, strict=True):
             hh, _ = swept_deviation(r.motion, radius, dd.point, nn, np.interp(ws_, ws, knots))
             out = np.minimum(out, np.where(np.isfinite(hh), hh, np.inf))
+        for m in (m for x in leads for m in x):   # straight: seeded at its start, middle, end
+            for x0 in LEAD_SEEDS:
+                hh, _ = swept_deviation(m, radius, dd.point, nn, np.full(len(uu), x0))
+                out = np.minimum(out, np.where(np.isfinite(hh), hh, np.inf))
         return out, dd, nn, uu, vv
 
     left, d, n, _, _ = left_at(np.broadcast_to(f[:, None], P.shape).ravel(), W.ravel())

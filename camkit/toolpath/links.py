@@ -16,11 +16,17 @@ Approach and retract (``c`` = ``output.rapid_clearance``, ``r`` the cutter radiu
     ``c`` up the surface normal at the CC point.
 ``tangent``
     along the pass: from a point ``LEAD_DISTANCE r`` before the first CL (after the
-    last) on the tangent line, ``LEAD_LIFT r`` up the normal (0: in the tangent plane
-    of the end CC point, the usual tangential lead-in at cutting height), which the
-    cutter reaches and leaves ``c`` up the normal. It enters a pass from beyond the
+    last) along the pass's direction there, taken in the tangent plane of the end CC
+    point, and ``LEAD_LIFT r`` up the normal (0: the usual tangential lead-in at
+    cutting height), which the cutter reaches and leaves ``c`` up the normal. It enters a pass from beyond the
     part's boundary, so a cutter under an overhang comes out sideways instead of
-    lifting into it.
+    lifting into it. Its legs at cutting height are feed moves: the lead-in is the
+    plunge, and the retract leaves the last CL at feed (:attr:`Route.feed`), so the
+    disc, which trails the CC point by up to a diameter (Eq. 10), passes over the
+    pass's last CC points: the edge of a region is cut like its inside.
+
+A whole-surface finish (``stepover``) tries the routes in :data:`FINISH_ROUTES`
+order, the tangent lead-in/out first: its passes end on the region's edge.
 
 Links:
 
@@ -41,7 +47,8 @@ from camkit.errors import InfeasibleError
 from camkit.motion.linear import interpolate_tip_axis, pose_matrices
 
 __all__ = ["Route", "PassLinks", "PassEnds", "pass_ends", "plan_links", "axial_links",
-           "LINK_SPACING", "LEAD_DISTANCE", "LEAD_LIFT", "APPROACH_ROUTES", "LINK_ROUTES"]
+           "cutting_run", "LINK_SPACING", "LEAD_DISTANCE", "LEAD_LIFT", "APPROACH_ROUTES",
+           "FINISH_ROUTES", "LINK_ROUTES"]
 
 #: Largest tip travel between the checked samples of a non-cutting move, in cutter radii.
 LINK_SPACING = 0.25
@@ -53,6 +60,9 @@ LEAD_DISTANCE = 2.0
 LEAD_LIFT = 0.0
 #: Approach and retract routes, in the order they are tried.
 APPROACH_ROUTES = ("axial", "normal", "tangent")
+#: ... in a whole-surface finish: the tangent lead-in/out first, so that the region's
+#: edge, where every pass ends, is cut (module notes).
+FINISH_ROUTES = ("tangent", "axial", "normal")
 #: Links between passes, in the order they are tried.
 LINK_ROUTES = ("direct", "safe")
 
@@ -68,11 +78,16 @@ class Route:
     tips, axes : (k, 3) ndarray
         The waypoints in the order the cutter passes them (``k >= 0`` for links,
         ``>= 1`` for approaches and retracts); unit axes.
+    feed : int
+        How many of the first waypoints are reached at feed, the rest at rapid (a
+        retract's lead-out: 1 for ``tangent``; 0 otherwise). An approach's last move,
+        the plunge to the first CL, is always at feed.
     """
 
     kind: str
     tips: np.ndarray
     axes: np.ndarray
+    feed: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,10 +114,29 @@ def _unit(v):
     return v / np.linalg.norm(v)
 
 
+def cutting_run(tips, axes, ends):
+    """The feed moves of a pass, as a machine cuts them: from the start of its plunge
+    (its approach's last waypoint) through its GOTO points ``tips, axes (m, 3)`` to its
+    retract's feed waypoints (the tangent lead-out).
+
+    ``ends``: its :class:`PassLinks` or :class:`PassEnds` (None: the GOTOs alone).
+    Returns ``(tips (k, 3), axes (k, 3))``, ``k = m + 1 + feed`` (``m`` without ends)."""
+    tips, axes = np.asarray(tips, float), np.asarray(axes, float)
+    if ends is None:
+        return tips, axes
+    f = ends.retract.feed
+    return (np.vstack([ends.approach.tips[-1:], tips, ends.retract.tips[:f]]),
+            np.vstack([ends.approach.axes[-1:], axes, ends.retract.axes[:f]]))
+
+
 def _approach_candidates(tip, axis, away, normal, clearance, radius, at_start):
-    """``{kind: (tips (k, 3), axes (k, 3))}`` of the routes above, as the approach's
-    waypoints (top first) or, mirrored, the retract's (first after the CL first);
-    ``away``: the unit direction out of the pass along its tangent line at that end."""
+    """``{kind: (tips (k, 3), axes (k, 3), feed)}`` of the routes above, as the
+    approach's waypoints (top first) or, mirrored, the retract's (first after the CL
+    first); ``away``: the direction out of the pass at that end (its last move), taken
+    in the tangent plane of the unit ``normal``; ``feed``: :attr:`Route.feed`."""
+    # in the tangent plane of the end CC point (the chord of the last move, extended,
+    # dips below it on a surface curving up along the feed, and the lead-in with it)
+    away = _unit(away - (away @ normal) * normal)
     lead = tip + LEAD_DISTANCE * radius * away + LEAD_LIFT * radius * normal
     routes = {"axial": [tip + clearance * axis],
               "normal": [tip + clearance * normal],
@@ -112,7 +146,9 @@ def _approach_candidates(tip, axis, away, normal, clearance, radius, at_start):
         pts = np.array(pts)
         if not at_start:
             pts = pts[::-1]
-        out[kind] = (pts, np.tile(axis, (len(pts), 1)))
+        # the tangent lead-out leaves the last CL at feed, at cutting height
+        feed = 1 if kind == "tangent" and not at_start else 0
+        out[kind] = (pts, np.tile(axis, (len(pts), 1)), feed)
     return out
 
 
@@ -193,12 +229,12 @@ def per_pass(verifier, n: int) -> list:
 def _choose(checker, name, candidates, chain_of):
     """The first candidate whose chain is clear; else an InfeasibleError naming each."""
     tried = []
-    for kind, (pts, axes) in candidates.items():
+    for kind, (pts, axes, *feed) in candidates.items():
         tips_c, axes_c = chain_of(pts, axes)
         depth, move, at = checker.chain(tips_c, axes_c)
         if depth <= checker.limits.gouge:
             checker.worst = max(checker.worst, depth)
-            return Route(kind, pts, axes)
+            return Route(kind, pts, axes, *feed)
         what = "touches an obstacle" if np.isinf(depth) else f"cuts in by {depth:.4g}"
         tried.append(f"{kind} {what} (move {move + 1}, at {100 * at:.0f}%)")
     raise InfeasibleError(f"the {name} in toolpath.apt: no route is clear of the part ("
@@ -215,7 +251,7 @@ def _safe_height(verifiers, clearance, radius):
 
 
 def escape(pass_, verifier, clearance: float, limits, reach: float,
-           ends: PassEnds | None = None) -> str | None:
+           ends: PassEnds | None = None, routes=APPROACH_ROUTES) -> str | None:
     """Whether a pass can be entered from and left to the ``safe`` plane: None when its
     approach and retract (:func:`plan_links`) and the moves straight up from their far
     ends to the plane are clear, else why not (one line). A pass that passes this can be
@@ -229,10 +265,12 @@ def escape(pass_, verifier, clearance: float, limits, reach: float,
         As :func:`plan_links`.
     ends : PassEnds, optional
         Its approach and retract if already chosen (:func:`pass_ends`).
+    routes : sequence of str
+        The approach and retract kinds to try, in order (:func:`pass_ends`).
     """
     if ends is None:
         try:
-            ends = pass_ends(pass_, verifier, clearance, limits, reach)
+            ends = pass_ends(pass_, verifier, clearance, limits, reach, routes=routes)
         except InfeasibleError as e:
             return str(e)
     checker = _MoveChecker(verifier, reach, limits)
@@ -272,7 +310,7 @@ class PassEnds:
 
 
 def pass_ends(pass_, verifier, clearance: float, limits, reach: float,
-              name: str = "pass 0") -> PassEnds:
+              name: str = "pass 0", routes=APPROACH_ROUTES) -> PassEnds:
     """Choose and check the approach and retract of one pass (module notes): what
     :func:`plan_links` does for each pass, on its own (the pass's worker can do it).
 
@@ -284,6 +322,9 @@ def pass_ends(pass_, verifier, clearance: float, limits, reach: float,
         As :func:`plan_links` (the pass's verifier).
     name : str
         How an error names the pass.
+    routes : sequence of str
+        The route kinds to try, in order (:data:`APPROACH_ROUTES`, or
+        :data:`FINISH_ROUTES` in a whole-surface finish).
 
     Raises
     ------
@@ -296,18 +337,25 @@ def pass_ends(pass_, verifier, clearance: float, limits, reach: float,
     tips, axes = np.asarray(tips, float), np.asarray(axes, float)
     t0, t1 = tips[0], tips[-1]
     n0, n1 = (np.asarray(n, float) for n in normals)
+
+    def ordered(c):
+        return {k: c[k] for k in routes}
+
     approach = _choose(
         checker, f"approach of {name}",
-        _approach_candidates(t0, axes[0], _unit(tips[0] - tips[1]), n0, clearance, r, True),
+        ordered(_approach_candidates(t0, axes[0], _unit(tips[0] - tips[1]), n0, clearance, r,
+                                     True)),
         lambda p, a, t0=t0, a0=axes[0]: (np.vstack([p, t0]), np.vstack([a, a0])))
     retract = _choose(
         checker, f"retract of {name}",
-        _approach_candidates(t1, axes[-1], _unit(tips[-1] - tips[-2]), n1, clearance, r, False),
+        ordered(_approach_candidates(t1, axes[-1], _unit(tips[-1] - tips[-2]), n1, clearance,
+                                     r, False)),
         lambda p, a, t1=t1, a1=axes[-1]: (np.vstack([t1, p]), np.vstack([a1, a])))
     return PassEnds(approach, retract, checker.samples, checker.worst)
 
 
-def plan_links(passes, verifier, clearance: float, limits, reach: float, ends=None):
+def plan_links(passes, verifier, clearance: float, limits, reach: float, ends=None,
+               routes=APPROACH_ROUTES):
     """Choose and check the non-cutting routes of a program (module notes).
 
     Parameters
@@ -327,6 +375,8 @@ def plan_links(passes, verifier, clearance: float, limits, reach: float, ends=No
     ends : sequence of (PassEnds or None), optional
         Each pass's approach and retract as :func:`pass_ends` chose them (where the pass
         was planned); None: chosen here.
+    routes : sequence of str
+        The approach and retract kinds to try, in order (:func:`pass_ends`).
 
     Returns
     -------
@@ -348,7 +398,8 @@ def plan_links(passes, verifier, clearance: float, limits, reach: float, ends=No
     ends = list(ends) if ends is not None else [None] * len(passes)
     for i, pass_ in enumerate(passes):
         if ends[i] is None:
-            ends[i] = pass_ends(pass_, verifiers[i], clearance, limits, reach, f"pass {i}")
+            ends[i] = pass_ends(pass_, verifiers[i], clearance, limits, reach, f"pass {i}",
+                                routes)
     samples = sum(e.samples for e in ends)
     worst = max((e.worst for e in ends), default=0.0)
     ends = [(e.approach, e.retract) for e in ends]
