@@ -92,6 +92,25 @@ def poses_from_apt(path, per_move=8):
     return out
 
 
+def feed_moves_from_apt(path):
+    """Every feed move of an APT program as ``(start tip, start axis, end tip, end axis)``
+    rows ``(k, 12)``: a GOTO not after RAPID is reached at feed from the point before it
+    (the plunge into a pass included, FORMATS.md section 6)."""
+    rows, prev, rapid_next = [], None, False
+    for line in open(path):
+        line = line.strip().upper()
+        if line.startswith("RAPID"):
+            rapid_next = True
+            continue
+        m = re.match(r"GOTO/(.*)", line)
+        if m:
+            v = [float(x) for x in m.group(1).split(",")]
+            if not rapid_next and prev is not None:
+                rows.append(prev + v[:6])
+            prev, rapid_next = v[:6], False
+    return np.array(rows, float).reshape(-1, 12)
+
+
 def ray_cylinder(o, d, r, length):
     """Entry and exit ray parameters of ``o + s d`` through the solid cylinder (cutter frame).
 

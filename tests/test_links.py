@@ -136,6 +136,54 @@ def test_zigzag_whole_surface_at_a_scallop_height(tmp_path):
     assert ats == sorted(ats)
 
 
+def test_a_finish_leads_in_and_out_at_feed_in_the_tangent_plane(tmp_path):
+    """A whole-surface finish enters and leaves each pass along the tangent plane of its
+    end CC point (the disc trails the CC point: at the exit only a lead-out cuts the
+    edge): in toolpath.apt the plunge comes 2 r along the pass and the GOTO after the
+    last CL is at feed; in toolpath.ngc that move is a G1 block under G93; the summary's
+    strips are measured to the edge and its path counts the leads."""
+    cfg = {"name": "leads", "surface": PAPER, "cutter": {"radius": R, "length": 3.0},
+           "operation": {"direction": "v", "stepover": {"scallop": 0.05},
+                         "region": {"u": [0.3, 0.5]}},
+           "machine": {"kinematics": "xyzac-trt", "rot_point": [1.0, -2.0, 0.5],
+                       "offset": [0.0, 20.0, 10.0], "limits": {"a": [-5, 95]}},
+           "output": {"dir": str(tmp_path / "out"), "gcode": "linuxcnc", "spindle_speed": 8000}}
+    res = camkit.run(cfg)
+    assert all(r == {"approach": "tangent", "retract": "tangent", "to_next": r["to_next"]}
+               for r in res.summary["links"]["routes"])
+    fin = res.summary["surface_finish"]
+    assert fin["pass_ends_not_measured"] == 0.0 and fin["max_scallop"] <= 0.05
+    moves = _apt_moves(res.out_dir / "toolpath.apt")
+    k = 0
+    goto_len = 0.0
+    for o in res.passes:
+        uv = o.result.cls.uv[[0, -1]]
+        nrm = res.surface.normal(uv[:, 0], uv[:, 1])
+        while not moves[k][3]:
+            k += 1
+        plunge_from, first = moves[k - 1], moves[k]
+        assert plunge_from[2] and np.allclose(first[0], o.tips[0], atol=1e-5)
+        last = k + len(o.tips) - 1
+        assert np.allclose(moves[last][0], o.tips[-1], atol=1e-5)
+        out = moves[last + 1]
+        assert not out[2]                                 # the lead-out: at feed
+        assert moves[last + 2][2]                         # then up at rapid
+        for a, b, n in ((plunge_from[0], first[0], nrm[0]), (moves[last][0], out[0], nrm[1])):
+            assert abs(np.linalg.norm(b - a) - 2 * R) < 1e-5
+            assert abs(np.dot(b - a, n)) < 1e-5           # in the tangent plane
+        goto_len += np.linalg.norm(np.diff(o.tips, axis=0), axis=1).sum() + 4 * R
+        k = last + 2
+    assert fin["path_length"] == pytest.approx(goto_len, abs=1e-4)
+    # G-code: the block after the last cutting block of a pass is still G1 (then G94, G0)
+    lines = (res.out_dir / "toolpath.ngc").read_text().splitlines()
+    ends = [i for i, ln in enumerate(lines) if ln == "G94"]
+    assert len(ends) == len(res.passes)
+    for i in ends:
+        assert lines[i - 1].startswith("G1 ") and lines[i + 1].startswith("G0 ")
+    for p, o in zip(res.program, res.passes, strict=True):
+        assert len(p.blocks) == len(o.machine.joints) + 1
+
+
 # ----------------------------------------------------------------------------- routes
 @pytest.mark.slow
 def test_a_cutter_under_an_overhang_leaves_sideways(tmp_path):

@@ -167,3 +167,21 @@ def test_near_singular_motion_is_refused():
     seg, _ = good.locate(xs)
     dense = np.array([w[seg == k].min() / max(weight(k), weight(k + 1)) for k in range(4)])
     np.testing.assert_allclose(good.min_weight(), dense, atol=1e-6)
+
+
+def test_translated_motion_is_the_straight_move_at_a_constant_axis():
+    """A lead-in/out as an exact motion: every cutter point moves on the straight line by
+    ``t d`` and the axis stays (the machine's linear move at one axis)."""
+    from camkit.geometry.dualquat import dq_from_rotation_translation, dq_transform_points
+    from camkit.motion.linear import translated_motion
+    pose = dq_from_rotation_translation(np.array([0.3, -0.2, 0.1, 0.9]), np.array([1.0, 2.0, -0.5]))
+    d = np.array([0.4, -0.1, 0.25])
+    m = translated_motion(pose, d)
+    t = np.linspace(0.0, 1.0, 11)
+    x = np.array([[0.3, 0.0, 0.0], [0.0, -0.3, 0.7]])
+    moved = m.transform(t[:, None], x[None])
+    start = dq_transform_points(pose, x)
+    assert np.allclose(moved, start[None] + t[:, None, None] * d, atol=1e-14)
+    _, axes = m.tip_axis(t)
+    assert np.allclose(axes, axes[0], atol=1e-15)
+    assert np.allclose(np.linalg.norm(m.dual_quaternions(t)[:, :4], axis=1), 1.0, atol=1e-15)

@@ -182,16 +182,17 @@ def test_paper_surface_finished_at_scallop(tmp_path):
     # the pass's largest with smoothed postures): few strips, if any, need a pass inserted
     assert fin["passes"] <= 1.1 * fin["first_guess_passes"], fin
     assert max(p["max_gouge"] for p in res.summary["passes"]) <= 0.001
-    # independent: the material left at design points between the passes, along the
-    # normal, by the bottom disc of each continuous motion read from motion.json (dense
-    # samples, then the best parameter refined), inside the region away from the pass
-    # ends (the lead-in/out's)
+    assert fin["pass_ends_not_measured"] == 0.0      # led in and out: measured to the edge
+    # independent: the material left at design points over the whole region, its edges
+    # included, along the normal, by the bottom disc of each continuous motion read from
+    # motion.json (dense samples, then the best parameter refined) and of the straight
+    # feed moves of toolpath.apt that are not GOTOs of a pass (the lead-ins and -outs)
     s = res.surface
     o = res.passes[0]
     uv = o.result.cls.uv[0]
     d = s.derivatives(np.array([uv[0]]), np.array([uv[1]]), order=1)
     side = float(np.sign(np.dot(o.axes[0], np.cross(d.su, d.sv)[0])))
-    pts, nrm = ind.design_samples(s, side, n=70, u_range=(0.02, 0.98), v_range=(0.1, 0.9))
+    pts, nrm = ind.design_samples(s, side, n=71)
     from scipy.spatial import cKDTree
     tree = cKDTree(pts)
     left = np.full(len(pts), np.inf)
@@ -200,7 +201,21 @@ def test_paper_surface_finished_at_scallop(tmp_path):
         f, knots = ind.motion_pose_function(tmp_path / "out" / "motion.json", i)
         h = ind.material_left_continuous(pts[near], nrm[near], f, knots[0], knots[-1], R, samples=600)
         left[near] = np.minimum(left[near], h)
+    gotos = np.vstack([o.tips for o in res.passes])
+    leads = [m for m in ind.feed_moves_from_apt(tmp_path / "out" / "toolpath.apt")
+             if np.min(np.linalg.norm(gotos - m[6:9], axis=1)) > 1e-5      # ends off a GOTO
+             or np.min(np.linalg.norm(gotos - m[:3], axis=1)) > 1e-5]      # or starts off one
+    assert len(leads) == 2 * len(res.passes)
+    for m in leads:
+        ends = np.stack([m[:3], m[6:9]])
+        near = np.unique(np.concatenate(tree.query_ball_point(ends, 2.2 * R))).astype(int)
+        f = ind.polyline_pose_function(ends, np.stack([m[3:6], m[9:]]))
+        h = ind.material_left_continuous(pts[near], nrm[near], f, 0.0, 1.0, R, samples=200)
+        left[near] = np.minimum(left[near], h)
     assert np.isfinite(left).all()
+    edge = np.zeros((71, 71), bool)
+    edge[:, [0, 1, -2, -1]] = True      # the grid's v = 0 and v = 1 rows: the pass ends
+    assert left[edge.ravel()].max() <= 0.01 * (1 + 0.05), left[edge.ravel()].max()
     assert left.max() <= 0.01 * (1 + 0.05), left.max()
 
 
