@@ -81,6 +81,12 @@ MAX_FINISH_ROUNDS = 8
 MIN_PASS_GAP = 1e-6
 #: A strip counts as wholly reached when the reached area is within this relative share.
 AREA_REL = 1e-9
+#: A pass of a region narrower than the surface along the feed runs on this many cutter
+#: radii (along the surface, at the region's ends) beyond each end inside the surface.
+REGION_OVERRUN = 2.0
+#: Samples of the running parameter from a region's edge to the surface's over which
+#: the arc length of the run-on is integrated.
+RUN_ON_SAMPLES = 257
 #: Samples along the region at which the gap between two passes is taken.
 ALONG_GAP_SAMPLES = 65
 #: A strip over its scallop is split into at most this many (an unreached strip too).
@@ -395,6 +401,38 @@ MIN_PIECE_RADII = 2.0
 BLOCK_GAP_RADII = 0.5
 
 
+def _along_region(ctx: RunContext, at, across):
+    """The shape of a pass over the region's range along it (``operation.region``
+    narrower than the surface's domain in the running parameter), run on beyond each
+    end inside the surface by ``REGION_OVERRUN`` cutter radii (the disc trails its CC
+    point by up to a diameter: a pass stopped on an edge inside the surface would leave
+    the edge cut by CC points alone, and a tangent lead-out there may cut into the
+    surface beyond): an iso-parametric pass as the piece of :class:`AcrossCurve`
+    ``g = at`` over that range, a curved one with that ``span`` (a trimmed piece's kept).
+    Else ``across`` as given."""
+    op = ctx.config.operation
+    run = 1 if op.direction == "v" else 0
+    rng = None if op.region is None else op.region[run]
+    full = tuple(map(float, ctx.surface.domain[run]))
+    if rng is None or tuple(map(float, rng)) == full or (across is not None and
+                                                          across.span is not None):
+        return across
+    base = across if across is not None else AcrossCurve.constant(float(at), full, 1)
+    curve = PassCurve(ctx.surface, op.direction, float(at), ctx.verifier.side, across=base)
+    length = REGION_OVERRUN * ctx.verifier.cutter.radius
+
+    def run_on(edge, limit):
+        """The running parameter ``length`` along the surface from ``edge`` towards
+        ``limit`` (at most ``limit``): the arc length integrated on ``RUN_ON_SAMPLES``."""
+        w = np.linspace(edge, limit, RUN_ON_SAMPLES)
+        speed = np.linalg.norm(curve.derivatives(w)[1], axis=1)
+        arc = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.abs(np.diff(w)))])
+        return float(np.interp(length, arc, w)) if arc[-1] > length else float(limit)
+
+    span = (run_on(float(rng[0]), full[0]), run_on(float(rng[1]), full[1]))
+    return base.with_coefficients(base.coefficients, span)
+
+
 def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
     """Plan, verify and sample one pass (cut against the parameter with ``reverse``; a
     curved pass along ``across``, ``at`` its label): ``(pieces, skipped, stage times)``.
@@ -413,6 +451,7 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
     """
     op, v = ctx.config.operation, ctx.verifier
     times = {"plan": 0.0, "post": 0.0}
+    across = _along_region(ctx, at, across)
     # each shape with how often its own end could not be got to before (its lineage's)
     queue, pieces, skipped = [(across, 0)], [], []
     attempts = 0
@@ -782,9 +821,10 @@ def _strip_args(ctx: RunContext, pa, pb, outcomes):
     """The arguments of :func:`~camkit.toolpath.finish.strip_scallop` for the strip
     between the passes' fixed parameters ``pa``, ``pb`` measured on ``outcomes``."""
     op, v = ctx.config.operation, ctx.verifier
+    along = _region(ctx.config, ctx.surface)[1 if op.direction == "v" else 0]
     return (ctx.surface, op.direction, v.side, v.cutter.radius, pa, pb,
             [_Cut(o.result.cls, o.result.motion) for o in outcomes],
-            [_leads(o) for o in outcomes])
+            [_leads(o) for o in outcomes], along)
 
 
 @dataclass(frozen=True)
@@ -903,6 +943,13 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     reached, total = sum(s_.reached for s_ in strips), sum(s_.points for s_ in strips)
     missed = np.concatenate([s_.missed_uv for s_ in strips]) if strips else np.zeros((0, 2))
 
+    unled = sum((o.ends is None or o.ends.approach.kind != "tangent")
+                + (o.ends is None or not o.ends.retract.feed) for o in outcomes)
+    unmeasured = max((s_.end_trim for s_ in strips), default=0.0)
+    if unmeasured > 0:
+        _say(progress, f"stepover: {unled} pass ends without a tangent lead-in/out (its route "
+                       f"is not clear): the last {unmeasured:.4g} of the running parameter at "
+                       f"the ends of their strips is not measured (the simulation shows it)")
     # the feed path: each pass's plunge, GOTOs and lead-out (chosen where it was planned)
     length = float(sum(np.linalg.norm(np.diff(cutting_run(o.tips, o.axes, o.ends)[0],
                                               axis=0), axis=1).sum() for o in outcomes))
@@ -913,7 +960,7 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
         "unreached": (_unreached(missed, skipped) if outcomes else  # every pass skipped
                       {"grid_points": None, "u": list(region[0]), "v": list(region[1]),
                        "because": [s_["reason"] for s_ in skipped]}),
-        "pass_ends_not_measured": max((s_.end_trim for s_ in strips), default=0.0),
+        "pass_ends_not_measured": unmeasured, "ends_without_lead": int(unled),
         "passes": len(outcomes), "first_guess_passes": int(n_first), "plans": plans,
         "order": op.order,
         "path_length": length, "cutting_time_s": 60.0 * length / config.output.feedrate,
@@ -953,6 +1000,7 @@ def _merge_finish(records):
                 ("passes", "first_guess_passes", "plans", "path_length", "cutting_time_s",
                  "area")})
     out["pass_ends_not_measured"] = max(r["pass_ends_not_measured"] for r in records)
+    out["ends_without_lead"] = sum(r["ends_without_lead"] for r in records)
     covered = reached / total if total else 0.0
     out.update(max_scallop=worst["max_scallop"], worst_uv=worst["worst_uv"],
                worst_patch=worst["patch"], covered_fraction=covered,

@@ -276,3 +276,32 @@ def test_a_scallop_below_the_tolerance_and_the_gouge_limit_finishes(tmp_path):
     assert all(p["max_deviation"] <= tol["pass_tolerance"] for p in res.summary["passes"])
     fin = res.summary["surface_finish"]
     assert fin["max_scallop"] <= 0.001 and fin["covered_fraction"] == 1.0
+
+
+def test_a_region_narrower_along_the_feed_is_finished_to_its_edges(tmp_path):
+    """``region`` limits the passes along the feed too: each pass runs on
+    ``REGION_OVERRUN`` radii beyond the region's edges inside the surface (a pass stopped
+    on the edge leaves it cut by CC points alone: the disc trails them), and the strips
+    are measured over the region, to its edges."""
+    from pathlib import Path
+
+    from camkit.pipeline import REGION_OVERRUN
+    (tmp_path / "p.json").write_text((Path(__file__).resolve().parents[1] / "data" /
+                                      "paper_example.json").read_text())
+    h = 0.05
+    res = camkit.run({"surface": str(tmp_path / "p.json"), "cutter": {"radius": R, "length": 3.0},
+                      "operation": {"direction": "v", "stepover": {"scallop": h},
+                                    "region": {"u": [0.3, 0.6], "v": [0.2, 0.8]}},
+                      "output": {"dir": str(tmp_path / "out")}})
+    fin = res.summary["surface_finish"]
+    assert fin["max_scallop"] <= h and fin["covered_fraction"] == 1.0
+    assert fin["pass_ends_not_measured"] == 0.0
+    for o in res.passes:
+        uv = o.result.cls.uv
+        assert 0.3 - 1e-9 <= uv[:, 0].min() and uv[:, 0].max() <= 0.6 + 1e-9
+        # run on beyond v = 0.2 and 0.8 by REGION_OVERRUN radii along the surface
+        pts = res.surface.evaluate(uv[:, 0], uv[:, 1])
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        for edge, end in ((0.2, 0), (0.8, -1)):
+            at_edge = float(np.interp(edge, uv[:, 1], arc))
+            assert abs(abs(at_edge - arc[end]) - REGION_OVERRUN * R) < 0.05 * R

@@ -161,8 +161,9 @@ class Strip:
     left : (k,) ndarray
         Material left at each (``inf``: no pass reaches it; NaN: a pole, not measured).
     end_trim : float
-        The running parameter left unmeasured at a pass end, the larger of the two (a
-        cutter radius, the lead-in/out's, but at most ``END_TRIM_MAX`` of the pass).
+        The running parameter of the range to measure left unmeasured at an end, the
+        larger of the two (where a pass has no lead-in and lead-out: up to a cutter
+        radius, at most ``END_TRIM_MAX`` of the pass, less what it runs on beyond).
     """
 
     scallop: float
@@ -186,7 +187,7 @@ def fixed_parameter(c, s):
     return np.full_like(s, float(c)) if isinstance(c, (int, float, np.floating)) else c(s)
 
 
-def strip_scallop(surface, direction, side, radius, pa, pb, results, leads=None):
+def strip_scallop(surface, direction, side, radius, pa, pb, results, leads=None, span=None):
     """Largest material left between two planned passes at ``pa < pb`` (or beside one:
     the strip from a region's edge to its first or last pass).
 
@@ -195,8 +196,9 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results, leads=None)
     ``results``: the passes' ``PassResult`` (motion and CLs), the along-range the widest
     of theirs. ``leads``: one per result, the straight motions of its feed lead-in and
     lead-out along the surface (:func:`camkit.motion.linear.translated_motion`; empty:
-    none). Returns a :class:`Strip`: the scallop is the largest over the points some
-    pass reaches, the points no pass reaches are counted apart.
+    none). ``span``: the running range to measure, ``(w0, w1)`` (the region's; default:
+    the passes' own). Returns a :class:`Strip`: the scallop is the largest over the points
+    some pass reaches, the points no pass reaches are counted apart.
 
     A pass's disc trails its CC point by up to a diameter (Eq. 10), and the region's
     edge need not be square to the feed: where a pass has no lead-in and lead-out at
@@ -225,7 +227,9 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results, leads=None)
     trim = np.minimum(radius / speed, END_TRIM_MAX * (w1 - w0))
     if all(len(x) == 2 for x in leads):
         trim = np.zeros(2)
-    w = np.linspace(w0 + trim[0], w1 - trim[1], ALONG_SAMPLES)
+    want = (w0, w1) if span is None else (float(span[0]), float(span[1]))
+    m0, m1 = max(w0 + trim[0], want[0]), min(w1 - trim[1], want[1])
+    w = np.linspace(m0, m1, ALONG_SAMPLES)
     lo, hi = fixed_parameter(pa, w), fixed_parameter(pb, w)
     P = lo[None, :] + f[:, None] * (hi - lo)[None, :]
     W = np.broadcast_to(w[None, :], P.shape)
@@ -287,7 +291,7 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results, leads=None)
     left = np.where(area > 0, left, np.nan)   # a pole's points: not measured
     return Strip(worst, worst_uv,
                  float(area[reached].sum()), float(area.sum()), np.stack([u, v], axis=1), left,
-                 float(trim.max()))
+                 max(0.0, m0 - want[0], want[1] - m1))
 
 
 #: Knot spans of an iso-scallop pass's B-spline (:class:`AcrossCurve`) over the region.
