@@ -122,12 +122,13 @@ def sampled_deviation(tip_axis_at, s, radius, points, normals):
     tips, axes = tip_axis_at(s)
     best = np.full(len(points), np.inf)
     cand = np.zeros((len(points), REFINE_CANDIDATES), dtype=int)
-    for j in range(0, len(points), CHUNK):  # chunks keep the (chunk, m) temporaries small
-        h = _disc_heights(points[j:j + CHUNK, None], normals[j:j + CHUNK, None],
+    chunk = max(1, PAIRS_BLOCK // max(1, len(s)))
+    for j in range(0, len(points), chunk):  # chunks keep the (chunk, m, 3) temporaries small
+        h = _disc_heights(points[j:j + chunk, None], normals[j:j + chunk, None],
                           tips[None], axes[None], radius)
         rows = np.arange(h.shape[0])
         arg = np.argmin(h, axis=1)
-        best[j:j + CHUNK] = h[rows, arg]
+        best[j:j + chunk] = h[rows, arg]
         # the rim's arrivals (a sample under the disc after one that is not): the lowest
         # height is usually just before one of them, and a point the disc covers twice
         # (two windows) may have its lowest in the window whose samples are not
@@ -138,32 +139,36 @@ def sampled_deviation(tip_axis_at, s, radius, points, normals):
         first = np.argpartition(entry, k - 1, axis=1)[:, :k] if h.shape[1] > k else \
             np.broadcast_to(arg[:, None], (len(h), k))
         first = np.where(np.isfinite(entry[rows[:, None], first]), first, arg[:, None])
-        cand[j:j + CHUNK] = np.concatenate([arg[:, None], first], axis=1)
+        cand[j:j + chunk] = np.concatenate([arg[:, None], first], axis=1)
     point_of = np.repeat(np.arange(len(points)), REFINE_CANDIDATES)
     cand = cand.ravel()
-    lo = s[np.clip(cand - 2, 0, len(s) - 1)]
-    hi = s[np.clip(cand + 2, 0, len(s) - 1)]
     # the lowest disc height is usually where the rim leaves the point (a jump to inf),
-    # so refine by resampling the bracket rather than by a unimodal search
+    # so refine by resampling the bracket rather than by a unimodal search; in blocks of
+    # brackets, so that the (brackets, REFINE_POINTS, 3) temporaries stay small
     frac = np.linspace(0.0, 1.0, REFINE_POINTS)
-    pts, nrm = points[point_of], normals[point_of]
-    for _ in range(REFINE_ROUNDS):
-        x = lo[:, None] + frac[None, :] * (hi - lo)[:, None]             # (k K, m)
-        tx, ax = tip_axis_at(x.ravel())
-        h = _disc_heights(pts[:, None], nrm[:, None], tx.reshape(x.shape + (3,)),
-                          ax.reshape(x.shape + (3,)), radius)
-        j = np.argmin(h, axis=1)
-        np.minimum.at(best, point_of, h[np.arange(len(j)), j])
-        step = (hi - lo) / (REFINE_POINTS - 1)
-        centre = x[np.arange(len(j)), j]
-        lo, hi = centre - step, centre + step
+    for j0 in range(0, len(cand), REFINE_BLOCK):
+        c, rows = cand[j0:j0 + REFINE_BLOCK], point_of[j0:j0 + REFINE_BLOCK]
+        lo = s[np.clip(c - 2, 0, len(s) - 1)]
+        hi = s[np.clip(c + 2, 0, len(s) - 1)]
+        pts, nrm = points[rows], normals[rows]
+        for _ in range(REFINE_ROUNDS):
+            x = lo[:, None] + frac[None, :] * (hi - lo)[:, None]             # (b, m)
+            tx, ax = tip_axis_at(x.ravel())
+            h = _disc_heights(pts[:, None], nrm[:, None], tx.reshape(x.shape + (3,)),
+                              ax.reshape(x.shape + (3,)), radius)
+            j = np.argmin(h, axis=1)
+            np.minimum.at(best, rows, h[np.arange(len(j)), j])
+            step = (hi - lo) / (REFINE_POINTS - 1)
+            centre = x[np.arange(len(j)), j]
+            lo, hi = centre - step, centre + step
     return best
 
 
 #: Relative slack of the on-disc test, so that the CC point itself (on the rim) counts.
 RIM_SLACK = 1e-9
-#: Design points per block of :func:`sampled_deviation`.
-CHUNK = 256
+#: (design point, sample) pairs per block of :func:`sampled_deviation` (its temporaries
+#: are a few ``(pairs, 3)`` arrays: about 6 MB each).
+PAIRS_BLOCK = 2**18
 #: Points and rounds of the bracket resampling (the bracket shrinks REFINE_POINTS / 2
 #: times a round).
 REFINE_POINTS = 65
@@ -171,6 +176,8 @@ REFINE_ROUNDS = 4
 #: Brackets refined per design point: around the best sample and the lowest of the rim's
 #: arrivals.
 REFINE_CANDIDATES = 3
+#: Brackets refined at a time (``REFINE_POINTS`` samples each: about PAIRS_BLOCK pairs).
+REFINE_BLOCK = PAIRS_BLOCK // 64
 
 
 def _disc_heights(points, normals, tips, axes, radius):
