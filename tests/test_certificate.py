@@ -41,8 +41,8 @@ def dense_depths(motion, surface, side, per_segment=96, rim=720):
     k = motion.knots
     x = np.unique((k[:-1, None] + t[None, :] * np.diff(k)[:, None]).ravel())
     m = motion.matrices(x)
-    sd_b, _ = checker._distances(m, cutter.bottom_points(rim, 6))
-    sd_s, _ = checker._distances(m, cutter.side_points(48, 16))
+    sd_b, _ = checker._lowest(m, cutter.bottom_points(rim, 6))
+    sd_s, _ = checker._lowest(m, cutter.side_points(48, 16))
     depth = lambda sd: float(np.max(np.where(np.isfinite(sd), np.maximum(-sd, 0.0), 0.0)))  # noqa: E731
     return depth(sd_b), depth(sd_s)
 

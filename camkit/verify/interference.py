@@ -136,20 +136,16 @@ class InterferenceChecker:
         n = len(m)
         c = self.cutter
         bottom = c.bottom_points(self.rim_points, RINGS)
-        sd_b, uv_b = self._distances(m, bottom)
-        rows = np.arange(n)
-        j = np.argmin(sd_b, axis=1)
-        gouge, gouge_uv = np.maximum(0.0, -sd_b[rows, j]), uv_b[rows, j]
+        sd_b, gouge_uv = self._lowest(m, bottom)
+        gouge = np.maximum(0.0, -sd_b)
         collision = np.zeros(n)
         collision_uv = np.full((n, 2), np.nan)
         mask = np.ones(n, bool) if side_mask is None else np.asarray(side_mask, bool)
         if mask.any():
             side = np.concatenate([c.side_points(SIDE_AROUND, SIDE_LEVELS), c.holder_points()])
-            sd_s, uv_s = self._distances(m[mask], side)
-            k = np.argmin(sd_s, axis=1)
-            r = np.arange(len(k))
-            collision[mask] = np.maximum(0.0, -sd_s[r, k])
-            collision_uv[mask] = uv_s[r, k]
+            sd_s, uv_s = self._lowest(m[mask], side)
+            collision[mask] = np.maximum(0.0, -sd_s)
+            collision_uv[mask] = uv_s
             edge = self._edge_intrusion(m[mask])
             collision[mask] = np.maximum(collision[mask], edge)
         return PoseChecks(gouge, gouge_uv, collision, collision_uv)
@@ -169,16 +165,21 @@ class InterferenceChecker:
             out[k] = max(0.0, float(c.depth_inside(local).max()))
         return out
 
-    def _distances(self, matrices, local):
-        """Signed distances ``(n, k)`` and foot parameters ``(n, k, 2)`` of the cutter
-        points ``local (k, 3)`` at each pose, projected ``CHECK_BLOCK_POINTS`` at a time so
-        that the projection's temporaries stay small."""
+    def _lowest(self, matrices, local):
+        """Per pose, the lowest signed distance of the cutter points ``local (k, 3)``
+        ``(n,)`` and the foot parameters of that point ``(n, 2)`` (the first such point
+        where several tie). Projected ``CHECK_BLOCK_POINTS`` at a time, so that neither
+        the projection's temporaries nor the per-point results (only the lowest of each
+        pose is kept) grow with the number of poses."""
         n, k = len(matrices), len(local)
-        sd, uv = np.empty((n, k)), np.empty((n, k, 2))
+        sd, uv = np.empty(n), np.empty((n, 2))
         step = max(1, CHECK_BLOCK_POINTS // k)
         for i in range(0, n, step):  # blocks of whole poses
             m = matrices[i:i + step]
             world = local @ m[:, :3, :3].transpose(0, 2, 1) + m[:, None, :3, 3]  # R p + t
             d, w = self.distance(world.reshape(-1, 3))
-            sd[i:i + step], uv[i:i + step] = d.reshape(len(m), k), w.reshape(len(m), k, 2)
+            d, w = d.reshape(len(m), k), w.reshape(len(m), k, 2)
+            j = np.argmin(d, axis=1)
+            rows = np.arange(len(m))
+            sd[i:i + step], uv[i:i + step] = d[rows, j], w[rows, j]
         return sd, uv
