@@ -401,10 +401,10 @@ MIN_PIECE_RADII = 2.0
 BLOCK_GAP_RADII = 0.5
 
 
-def _along_region(ctx: RunContext, at, across):
+def _along_region(ctx: RunContext, at, across, overrun=None):
     """The shape of a pass over the region's range along it (``operation.region``
     narrower than the surface's domain in the running parameter), run on beyond each
-    end inside the surface by ``REGION_OVERRUN`` cutter radii (the disc trails its CC
+    end inside the surface by ``overrun`` cutter radii (default ``REGION_OVERRUN``; the disc trails its CC
     point by up to a diameter: a pass stopped on an edge inside the surface would leave
     the edge cut by CC points alone, and a tangent lead-out there may cut into the
     surface beyond): an iso-parametric pass as the piece of :class:`AcrossCurve`
@@ -419,7 +419,7 @@ def _along_region(ctx: RunContext, at, across):
         return across
     base = across if across is not None else AcrossCurve.constant(float(at), full, 1)
     curve = PassCurve(ctx.surface, op.direction, float(at), ctx.verifier.side, across=base)
-    length = REGION_OVERRUN * ctx.verifier.cutter.radius
+    length = (REGION_OVERRUN if overrun is None else overrun) * ctx.verifier.cutter.radius
 
     def run_on(edge, limit):
         """The running parameter ``length`` along the surface from ``edge`` towards
@@ -447,11 +447,15 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
     end it cannot get to is planned again without that end, ``BLOCK_GAP_RADII`` radii
     shorter the first time and twice as much each next time); ``skipped`` has a record
     for each blocked attempt (``reason``, ``across`` with its ``span``) and for each
-    piece left unplanned when the attempts run out.
+    piece left unplanned when the attempts run out. A pass that runs on beyond the
+    region (:func:`_along_region`) and is blocked there is planned over the region alone
+    (a progress line says so), and cut in pieces from there.
     """
     op, v = ctx.config.operation, ctx.verifier
     times = {"plan": 0.0, "post": 0.0}
-    across = _along_region(ctx, at, across)
+    given, across = across, _along_region(ctx, at, across)
+    # where the run-on beyond the region is blocked, the pass over the region alone
+    within = _along_region(ctx, at, given, overrun=0.0) if across is not given else None
     # each shape with how often its own end could not be got to before (its lineage's)
     queue, pieces, skipped = [(across, 0)], [], []
     attempts = 0
@@ -478,6 +482,12 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
             pieces.append(piece)
             continue
         except InfeasibleError as e:
+            if within is not None and shape is across:
+                _say(progress, f"pass {curve.label}: the run-on beyond the region is blocked "
+                               f"({e}); planned over the region alone")
+                across, within = within, None
+                queue.insert(0, (across, escapes))
+                continue
             # a whole-surface finish skips a degenerate pass (a pole) with a note: the
             # strip beside it is measured with the passes around it
             if op.on_infeasible != "skip" and not (op.stepover and isinstance(e, DegenerateError)):
@@ -817,6 +827,17 @@ def _leads(o: PassOutcome) -> tuple:
     return tuple(out)
 
 
+def _led_ends(o: PassOutcome, run: int) -> tuple[bool, bool]:
+    """Whether the ends of ``o`` at its low and high running parameter (index ``run`` of
+    its CC parameters) have their feed lead: the tangent lead-in where it starts, the
+    lead-out where it ends (a pass cut against the parameter starts at the high end)."""
+    if o.ends is None:
+        return False, False
+    lead_in, lead_out = o.ends.approach.kind == "tangent", bool(o.ends.retract.feed)
+    ws = o.result.cls.uv[:, run]
+    return (lead_in, lead_out) if ws[0] <= ws[-1] else (lead_out, lead_in)
+
+
 def _strip_args(ctx: RunContext, pa, pb, outcomes):
     """The arguments of :func:`~camkit.toolpath.finish.strip_scallop` for the strip
     between the passes' fixed parameters ``pa``, ``pb`` measured on ``outcomes``."""
@@ -824,7 +845,8 @@ def _strip_args(ctx: RunContext, pa, pb, outcomes):
     along = _region(ctx.config, ctx.surface)[1 if op.direction == "v" else 0]
     return (ctx.surface, op.direction, v.side, v.cutter.radius, pa, pb,
             [_Cut(o.result.cls, o.result.motion) for o in outcomes],
-            [_leads(o) for o in outcomes], along)
+            [_leads(o) for o in outcomes], along,
+            [_led_ends(o, 1 if op.direction == "v" else 0) for o in outcomes])
 
 
 @dataclass(frozen=True)
@@ -960,7 +982,7 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
         "unreached": (_unreached(missed, skipped) if outcomes else  # every pass skipped
                       {"grid_points": None, "u": list(region[0]), "v": list(region[1]),
                        "because": [s_["reason"] for s_ in skipped]}),
-        "pass_ends_not_measured": unmeasured, "ends_without_lead": int(unled),
+        "pass_ends_not_measured": float(unmeasured), "ends_without_lead": int(unled),
         "passes": len(outcomes), "first_guess_passes": int(n_first), "plans": plans,
         "order": op.order,
         "path_length": length, "cutting_time_s": 60.0 * length / config.output.feedrate,

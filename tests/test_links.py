@@ -255,5 +255,6 @@ def test_no_clear_route_names_every_route_tried():
     normals = np.tile([0.0, 0.0, 1.0], (2, 1))
     with pytest.raises(InfeasibleError, match=r"the approach of pass 0 in toolpath.apt: no route "
                        r"is clear of the part \(axial cuts in by 0.2 .*; normal cuts in by 0.2 "
-                       r".*; tangent cuts in by 0.2 .*\)"):
+                       r".*; tangent not tried \(its lead point lies on the part: the rapid would end "
+                       r"on it\)\)"):
         plan_links([(tips, axes, normals)], _Blocked(), 1.0, Limits(0.01, 0.001), 0.75)

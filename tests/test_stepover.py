@@ -305,3 +305,36 @@ def test_a_region_narrower_along_the_feed_is_finished_to_its_edges(tmp_path):
         for edge, end in ((0.2, 0), (0.8, -1)):
             at_edge = float(np.interp(edge, uv[:, 1], arc))
             assert abs(abs(at_edge - arc[end]) - REGION_OVERRUN * R) < 0.05 * R
+
+
+def test_a_pass_end_inside_the_surface_is_not_entered_at_rapid_on_it(tmp_path):
+    """A region from the surface's edge ``v = 0`` to ``v = 0.5`` on a plane: each pass is
+    led in and out by the tangent route at the edge (its lead point off the part) and
+    not at its end inside the surface (the run-on cuts that edge; a tangent lead there
+    would have its rapid end on the plane): every rapid in toolpath.apt ends at least the
+    clearance above the plane or with the whole disc beyond its edge, and the strips are
+    measured to both edges (the trim decided per end)."""
+    (tmp_path / "plane.json").write_text(json.dumps(PLANE))
+    h, clearance = 0.05, 0.5
+    res = camkit.run({"surface": str(tmp_path / "plane.json"),
+                      "cutter": {"radius": R, "length": 3.0},
+                      "operation": {"direction": "v", "stepover": {"scallop": h},
+                                    "region": {"u": [0.3, 0.6], "v": [0.0, 0.5]}},
+                      "output": {"dir": str(tmp_path / "out"), "rapid_clearance": clearance}})
+    fin = res.summary["surface_finish"]
+    assert fin["max_scallop"] <= h and fin["covered_fraction"] == 1.0
+    assert fin["pass_ends_not_measured"] == 0.0
+    for o in res.passes:
+        ws = o.result.cls.uv[:, 1]
+        low_first = ws[0] <= ws[-1]
+        edge_kind, inner_kind = ((o.ends.approach.kind, o.ends.retract.kind) if low_first
+                                 else (o.ends.retract.kind, o.ends.approach.kind))
+        assert edge_kind == "tangent" and inner_kind != "tangent"
+        assert max(ws) > 0.5 + 1.5 * R / 4.0    # the run-on: 2 r of a plane 4 long
+    # every RAPID target in the APT (the plane is z = 0, the tool tip on it while cutting)
+    lines = (res.out_dir / "toolpath.apt").read_text().splitlines()
+    rapid_targets = [lines[i + 1] for i, line in enumerate(lines) if line.strip() == "RAPID"]
+    assert rapid_targets
+    xyz = np.array([[float(c) for c in t.split("/")[1].split(",")[:3]] for t in rapid_targets])
+    low = xyz[:, 2] < clearance * (1.0 - 1e-9)
+    assert low.any() and (xyz[low, 1] <= -R).all()    # the tip: the disc's centre

@@ -187,7 +187,8 @@ def fixed_parameter(c, s):
     return np.full_like(s, float(c)) if isinstance(c, (int, float, np.floating)) else c(s)
 
 
-def strip_scallop(surface, direction, side, radius, pa, pb, results, leads=None, span=None):
+def strip_scallop(surface, direction, side, radius, pa, pb, results, leads=None, span=None,
+                  led=None):
     """Largest material left between two planned passes at ``pa < pb`` (or beside one:
     the strip from a region's edge to its first or last pass).
 
@@ -197,13 +198,16 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results, leads=None,
     of theirs. ``leads``: one per result, the straight motions of its feed lead-in and
     lead-out along the surface (:func:`camkit.motion.linear.translated_motion`; empty:
     none). ``span``: the running range to measure, ``(w0, w1)`` (the region's; default:
-    the passes' own). Returns a :class:`Strip`: the scallop is the largest over the points
-    some pass reaches, the points no pass reaches are counted apart.
+    the passes' own). ``led``: one per result, ``(low, high)``: whether its end at the
+    low / high running parameter has its feed lead (default: both where a result has two
+    leads). Returns a :class:`Strip`: the scallop is the largest over the points some
+    pass reaches, the points no pass reaches are counted apart.
 
     A pass's disc trails its CC point by up to a diameter (Eq. 10), and the region's
-    edge need not be square to the feed: where a pass has no lead-in and lead-out at
-    feed, the last cutter radius of each end is left out of the measure (``end_trim``);
-    with every pass led in and out, the strip is measured to the region's edge.
+    edge need not be square to the feed: at an end where some pass has no lead at feed,
+    the last cutter radius of the passes is left out of the measure (``end_trim``); at
+    an end where every pass is led in or out, the strip is measured to the region's edge
+    (and within it wherever the passes run on beyond it).
     """
     leads = [()] * len(results) if leads is None else [tuple(x) for x in leads]
     f = (np.arange(ACROSS_SAMPLES) + 1) / (ACROSS_SAMPLES + 1)
@@ -225,8 +229,9 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results, leads=None,
     # (at most END_TRIM_MAX of the pass each: a pass shorter than the cutter's diameter is
     # measured over its middle half)
     trim = np.minimum(radius / speed, END_TRIM_MAX * (w1 - w0))
-    if all(len(x) == 2 for x in leads):
-        trim = np.zeros(2)
+    led = ([(len(x) == 2, len(x) == 2) for x in leads] if led is None else
+           [tuple(map(bool, x)) for x in led])
+    trim = np.where([all(x[0] for x in led), all(x[1] for x in led)], 0.0, trim)
     want = (w0, w1) if span is None else (float(span[0]), float(span[1]))
     m0, m1 = max(w0 + trim[0], want[0]), min(w1 - trim[1], want[1])
     w = np.linspace(m0, m1, ALONG_SAMPLES)

@@ -18,9 +18,11 @@ Approach and retract (``c`` = ``output.rapid_clearance``, ``r`` the cutter radiu
     along the pass: from a point ``LEAD_DISTANCE r`` before the first CL (after the
     last) along the pass's direction there, taken in the tangent plane of the end CC
     point, and ``LEAD_LIFT r`` up the normal (0: the usual tangential lead-in at
-    cutting height), which the cutter reaches and leaves ``c`` up the normal. It enters a pass from beyond the
-    part's boundary, so a cutter under an overhang comes out sideways instead of
-    lifting into it. Its legs at cutting height are feed moves: the lead-in is the
+    cutting height), which the cutter reaches and leaves ``c`` up the normal. It
+    enters a pass from beyond the part's boundary, so a cutter under an overhang comes
+    out sideways instead of lifting into it; it is tried only where the lead point lies
+    off the part (``LEAD_PROBE``: at a pass end inside the surface its rapid would end
+    on the surface). Its legs at cutting height are feed moves: the lead-in is the
     plunge, and the retract leaves the last CL at feed (:attr:`Route.feed`), so the
     disc, which trails the CC point by up to a diameter (Eq. 10), passes over the
     pass's last CC points: the edge of a region is cut like its inside.
@@ -58,6 +60,11 @@ LEAD_DISTANCE = 2.0
 #: ... and this many cutter radii up the surface normal there (0: on the tangent line; a
 #: lift of 0.1 r already rubbed the shank on the overhang of the floor-and-wall test part).
 LEAD_LIFT = 0.0
+#: The tangent route is taken only where its lead point lies off the part: where the
+#: tool there, lowered this many cutter radii along the normal, still cuts no deeper than
+#: the limit (beyond the part's edge). Over the part (a pass ending inside the surface)
+#: its rapid would end at cutting height on the surface.
+LEAD_PROBE = 0.1
 #: Approach and retract routes, in the order they are tried.
 APPROACH_ROUTES = ("axial", "normal", "tangent")
 #: ... in a whole-surface finish: the tangent lead-in/out first, so that the region's
@@ -134,10 +141,7 @@ def _approach_candidates(tip, axis, away, normal, clearance, radius, at_start):
     approach's waypoints (top first) or, mirrored, the retract's (first after the CL
     first); ``away``: the direction out of the pass at that end (its last move), taken
     in the tangent plane of the unit ``normal``; ``feed``: :attr:`Route.feed`."""
-    # in the tangent plane of the end CC point (the chord of the last move, extended,
-    # dips below it on a surface curving up along the feed, and the lead-in with it)
-    away = _unit(away - (away @ normal) * normal)
-    lead = tip + LEAD_DISTANCE * radius * away + LEAD_LIFT * radius * normal
+    lead = _lead_point(tip, away, normal, radius)
     routes = {"axial": [tip + clearance * axis],
               "normal": [tip + clearance * normal],
               "tangent": [lead + clearance * normal, lead]}
@@ -150,6 +154,22 @@ def _approach_candidates(tip, axis, away, normal, clearance, radius, at_start):
         feed = 1 if kind == "tangent" and not at_start else 0
         out[kind] = (pts, np.tile(axis, (len(pts), 1)), feed)
     return out
+
+
+def _lead_point(tip, away, normal, radius):
+    """The tangent route's lead point: ``LEAD_DISTANCE`` radii from ``tip`` along
+    ``away`` taken in the tangent plane of the unit ``normal`` (the chord of the last
+    move, extended, dips below it on a surface curving up along the feed, and the lead-in
+    with it), ``LEAD_LIFT`` radii up the normal."""
+    away = _unit(away - (away @ normal) * normal)
+    return tip + LEAD_DISTANCE * radius * away + LEAD_LIFT * radius * normal
+
+
+def _off_part(checker, lead, axis, normal, radius):
+    """Whether the tangent route's lead point ``lead`` lies off the part: the tool there,
+    lowered ``LEAD_PROBE`` radii along ``normal``, cuts no deeper than the limit."""
+    depth, _ = checker.move(lead, axis, lead - LEAD_PROBE * radius * normal, axis)
+    return depth <= checker.limits.gouge
 
 
 def _safe_route(ta, aa, tb, ab, z_safe):
@@ -227,9 +247,15 @@ def per_pass(verifier, n: int) -> list:
 
 
 def _choose(checker, name, candidates, chain_of):
-    """The first candidate whose chain is clear; else an InfeasibleError naming each."""
+    """The first candidate whose chain is clear; else an InfeasibleError naming each
+    (a candidate None: a tangent route whose lead point lies on the part, not tried)."""
     tried = []
-    for kind, (pts, axes, *feed) in candidates.items():
+    for kind, cand in candidates.items():
+        if cand is None:
+            tried.append(f"{kind} not tried (its lead point lies on the part: the rapid would "
+                         "end on it)")
+            continue
+        pts, axes, *feed = cand
         tips_c, axes_c = chain_of(pts, axes)
         depth, move, at = checker.chain(tips_c, axes_c)
         if depth <= checker.limits.gouge:
@@ -338,18 +364,20 @@ def pass_ends(pass_, verifier, clearance: float, limits, reach: float,
     t0, t1 = tips[0], tips[-1]
     n0, n1 = (np.asarray(n, float) for n in normals)
 
-    def ordered(c):
-        return {k: c[k] for k in routes}
+    def ordered(c, lead, axis, normal):
+        off = "tangent" not in routes or _off_part(checker, lead, axis, normal, r)
+        return {k: c[k] if k != "tangent" or off else None for k in routes}
 
+    away0, away1 = _unit(tips[0] - tips[1]), _unit(tips[-1] - tips[-2])
     approach = _choose(
         checker, f"approach of {name}",
-        ordered(_approach_candidates(t0, axes[0], _unit(tips[0] - tips[1]), n0, clearance, r,
-                                     True)),
+        ordered(_approach_candidates(t0, axes[0], away0, n0, clearance, r, True),
+                _lead_point(t0, away0, n0, r), axes[0], n0),
         lambda p, a, t0=t0, a0=axes[0]: (np.vstack([p, t0]), np.vstack([a, a0])))
     retract = _choose(
         checker, f"retract of {name}",
-        ordered(_approach_candidates(t1, axes[-1], _unit(tips[-1] - tips[-2]), n1, clearance,
-                                     r, False)),
+        ordered(_approach_candidates(t1, axes[-1], away1, n1, clearance, r, False),
+                _lead_point(t1, away1, n1, r), axes[-1], n1),
         lambda p, a, t1=t1, a1=axes[-1]: (np.vstack([t1, p]), np.vstack([a1, a])))
     return PassEnds(approach, retract, checker.samples, checker.worst)
 
