@@ -404,10 +404,10 @@ BLOCK_GAP_RADII = 0.5
 def _along_region(ctx: RunContext, at, across, overrun=None):
     """The shape of a pass over the region's range along it (``operation.region``
     narrower than the surface's domain in the running parameter), run on beyond each
-    end inside the surface by ``overrun`` cutter radii (default ``REGION_OVERRUN``; the disc trails its CC
-    point by up to a diameter: a pass stopped on an edge inside the surface would leave
-    the edge cut by CC points alone, and a tangent lead-out there may cut into the
-    surface beyond): an iso-parametric pass as the piece of :class:`AcrossCurve`
+    end inside the surface by ``overrun`` cutter radii (default ``REGION_OVERRUN``; the
+    disc trails its CC point by up to a diameter: a pass stopped on an edge inside the
+    surface would leave the edge cut by CC points alone, and a tangent lead-out there may
+    cut into the surface beyond): an iso-parametric pass as the piece of :class:`AcrossCurve`
     ``g = at`` over that range, a curved one with that ``span`` (a trimmed piece's kept).
     Else ``across`` as given."""
     op = ctx.config.operation

@@ -228,6 +228,10 @@ def test_stepover_with_passes_is_an_error(tmp_path):
              ({"stepover": {"scallop": 0.3}}, "operation.stepover.scallop", "not below the cutter radius"),
              ({"stepover": {"scalop": 0.01}}, "operation.stepover.scalop", "did you mean 'scallop'"),
              ({"stepover": {"scallop": 0.01}, "region": {"u": [0.5, 0.5]}}, "operation.region.u", "empty"),
+             ({"stepover": {"scallop": 0.01}, "region": {"v": [0.2, float("inf")]}}, "operation.region.v",
+              "expected finite numbers"),
+             ({"stepover": {"scallop": 0.01}, "region": {"u": [float("nan"), 0.8]}}, "operation.region.u",
+              "expected finite numbers"),
              ({}, "operation.passes", "required")]
     for op, key, what in cases:
         with pytest.raises(InputError) as e:

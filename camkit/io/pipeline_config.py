@@ -427,7 +427,9 @@ def _region(ctx: Ctx, d: dict):
         if not (isinstance(value, list) and len(value) == 2 and all(is_number(x) for x in value)):
             raise ctx.error(path, f"expected [low, high], two numbers, got {describe(value)}")
         lo, hi = (float(x) for x in value)
-        if not (math.isfinite(lo) and math.isfinite(hi)) or not lo < hi:
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise ctx.error(path, f"expected finite numbers, got [{lo:g}, {hi:g}]")
+        if not lo < hi:
             raise ctx.error(path, f"empty or inverted range [{lo:g}, {hi:g}]: low must be below high")
         out.append((lo, hi))
     return tuple(out)
