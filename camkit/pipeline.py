@@ -454,8 +454,7 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
     op, v = ctx.config.operation, ctx.verifier
     times = {"plan": 0.0, "post": 0.0}
     given, across = across, _along_region(ctx, at, across)
-    # where the run-on beyond the region is blocked, the pass over the region alone
-    within = _along_region(ctx, at, given, overrun=0.0) if across is not given else None
+    run_on = across is not given  # planned over the region alone if blocked there
     # each shape with how often its own end could not be got to before (its lineage's)
     queue, pieces, skipped = [(across, 0)], [], []
     attempts = 0
@@ -482,10 +481,10 @@ def _plan_one(ctx: RunContext, at, progress=False, reverse=False, across=None):
             pieces.append(piece)
             continue
         except InfeasibleError as e:
-            if within is not None and shape is across:
+            if run_on and shape is across:
                 _say(progress, f"pass {curve.label}: the run-on beyond the region is blocked "
                                f"({e}); planned over the region alone")
-                across, within = within, None
+                across, run_on = _along_region(ctx, at, given, overrun=0.0), False
                 queue.insert(0, (across, escapes))
                 continue
             # a whole-surface finish skips a degenerate pass (a pole) with a note: the
@@ -807,21 +806,28 @@ def _strip_passes(ka, kb, klast, planned, shapes):
     return [o for k in keys for o in planned[k]]
 
 
+def _lead_flags(o: PassOutcome) -> tuple[bool, bool]:
+    """Whether ``o`` is led in (its approach is the tangent route) and led out (its
+    retract leaves at feed), in cutting order."""
+    if o.ends is None:
+        return False, False
+    return o.ends.approach.kind == "tangent", bool(o.ends.retract.feed)
+
+
 def _leads(o: PassOutcome) -> tuple:
     """The straight feed moves of ``o`` along the surface, as exact motions
     (:func:`~camkit.motion.linear.translated_motion`): its tangent lead-in (the plunge
     from the lead point to the first CL) and its lead-out (the retract's feed waypoint);
     each only where its route is ``tangent``."""
-    if o.ends is None:
-        return ()
+    lead_in, lead_out = _lead_flags(o)
     motion, out = o.result.motion, []
     lo, hi = motion.domain
-    if o.ends.approach.kind == "tangent":
+    if lead_in:
         tip, _ = motion.tip_axis(lo)
         d = tip - o.ends.approach.tips[-1]
         start = translated_motion(motion.poses(lo), -d).poses(1.0)
         out.append(translated_motion(start, d))
-    if o.ends.retract.feed:
+    if lead_out:
         tip, _ = motion.tip_axis(hi)
         out.append(translated_motion(motion.poses(hi), o.ends.retract.tips[0] - tip))
     return tuple(out)
@@ -831,9 +837,7 @@ def _led_ends(o: PassOutcome, run: int) -> tuple[bool, bool]:
     """Whether the ends of ``o`` at its low and high running parameter (index ``run`` of
     its CC parameters) have their feed lead: the tangent lead-in where it starts, the
     lead-out where it ends (a pass cut against the parameter starts at the high end)."""
-    if o.ends is None:
-        return False, False
-    lead_in, lead_out = o.ends.approach.kind == "tangent", bool(o.ends.retract.feed)
+    lead_in, lead_out = _lead_flags(o)
     ws = o.result.cls.uv[:, run]
     return (lead_in, lead_out) if ws[0] <= ws[-1] else (lead_out, lead_in)
 
@@ -842,11 +846,11 @@ def _strip_args(ctx: RunContext, pa, pb, outcomes):
     """The arguments of :func:`~camkit.toolpath.finish.strip_scallop` for the strip
     between the passes' fixed parameters ``pa``, ``pb`` measured on ``outcomes``."""
     op, v = ctx.config.operation, ctx.verifier
-    along = _region(ctx.config, ctx.surface)[1 if op.direction == "v" else 0]
+    run = 1 if op.direction == "v" else 0
     return (ctx.surface, op.direction, v.side, v.cutter.radius, pa, pb,
             [_Cut(o.result.cls, o.result.motion) for o in outcomes],
-            [_leads(o) for o in outcomes], along,
-            [_led_ends(o, 1 if op.direction == "v" else 0) for o in outcomes])
+            [_leads(o) for o in outcomes], _region(ctx.config, ctx.surface)[run],
+            [_led_ends(o, run) for o in outcomes])
 
 
 @dataclass(frozen=True)
@@ -965,8 +969,7 @@ def _finish(ctx: RunContext, executor, progress, stages: _Stages):
     reached, total = sum(s_.reached for s_ in strips), sum(s_.points for s_ in strips)
     missed = np.concatenate([s_.missed_uv for s_ in strips]) if strips else np.zeros((0, 2))
 
-    unled = sum((o.ends is None or o.ends.approach.kind != "tangent")
-                + (o.ends is None or not o.ends.retract.feed) for o in outcomes)
+    unled = sum(2 - sum(_lead_flags(o)) for o in outcomes)
     unmeasured = max((s_.end_trim for s_ in strips), default=0.0)
     if unmeasured > 0:
         _say(progress, f"stepover: {unled} pass ends without a tangent lead-in/out (its route "

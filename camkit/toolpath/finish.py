@@ -199,8 +199,8 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results, leads=None,
     lead-out along the surface (:func:`camkit.motion.linear.translated_motion`; empty:
     none). ``span``: the running range to measure, ``(w0, w1)`` (the region's; default:
     the passes' own). ``led``: one per result, ``(low, high)``: whether its end at the
-    low / high running parameter has its feed lead (default: both where a result has two
-    leads). Returns a :class:`Strip`: the scallop is the largest over the points some
+    low / high running parameter has its feed lead among ``leads`` (default: neither).
+    Returns a :class:`Strip`: the scallop is the largest over the points some
     pass reaches, the points no pass reaches are counted apart.
 
     A pass's disc trails its CC point by up to a diameter (Eq. 10), and the region's
@@ -229,8 +229,7 @@ def strip_scallop(surface, direction, side, radius, pa, pb, results, leads=None,
     # (at most END_TRIM_MAX of the pass each: a pass shorter than the cutter's diameter is
     # measured over its middle half)
     trim = np.minimum(radius / speed, END_TRIM_MAX * (w1 - w0))
-    led = ([(len(x) == 2, len(x) == 2) for x in leads] if led is None else
-           [tuple(map(bool, x)) for x in led])
+    led = [(False, False)] * len(results) if led is None else [tuple(map(bool, x)) for x in led]
     trim = np.where([all(x[0] for x in led), all(x[1] for x in led)], 0.0, trim)
     want = (w0, w1) if span is None else (float(span[0]), float(span[1]))
     m0, m1 = max(w0 + trim[0], want[0]), min(w1 - trim[1], want[1])

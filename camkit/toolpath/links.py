@@ -136,12 +136,11 @@ def cutting_run(tips, axes, ends):
             np.vstack([ends.approach.axes[-1:], axes, ends.retract.axes[:f]]))
 
 
-def _approach_candidates(tip, axis, away, normal, clearance, radius, at_start):
+def _approach_candidates(tip, axis, lead, normal, clearance, at_start):
     """``{kind: (tips (k, 3), axes (k, 3), feed)}`` of the routes above, as the
     approach's waypoints (top first) or, mirrored, the retract's (first after the CL
-    first); ``away``: the direction out of the pass at that end (its last move), taken
-    in the tangent plane of the unit ``normal``; ``feed``: :attr:`Route.feed`."""
-    lead = _lead_point(tip, away, normal, radius)
+    first); ``lead``: the tangent route's lead point (:func:`_lead_point`), ``normal``
+    the unit surface normal at the end; ``feed``: :attr:`Route.feed`."""
     routes = {"axial": [tip + clearance * axis],
               "normal": [tip + clearance * normal],
               "tangent": [lead + clearance * normal, lead]}
@@ -246,16 +245,16 @@ def per_pass(verifier, n: int) -> list:
     return [verifier] * n
 
 
-def _choose(checker, name, candidates, chain_of):
-    """The first candidate whose chain is clear; else an InfeasibleError naming each
-    (a candidate None: a tangent route whose lead point lies on the part, not tried)."""
+def _choose(checker, name, candidates, chain_of, refused=None):
+    """The first candidate whose chain is clear; else an InfeasibleError naming each.
+    ``refused(kind)``: why a kind is not tried (None: it is), asked only when the kinds
+    before it are not clear."""
     tried = []
-    for kind, cand in candidates.items():
-        if cand is None:
-            tried.append(f"{kind} not tried (its lead point lies on the part: the rapid would "
-                         "end on it)")
+    for kind, (pts, axes, *feed) in candidates.items():
+        why = refused(kind) if refused is not None else None
+        if why is not None:
+            tried.append(f"{kind} not tried ({why})")
             continue
-        pts, axes, *feed = cand
         tips_c, axes_c = chain_of(pts, axes)
         depth, move, at = checker.chain(tips_c, axes_c)
         if depth <= checker.limits.gouge:
@@ -364,21 +363,25 @@ def pass_ends(pass_, verifier, clearance: float, limits, reach: float,
     t0, t1 = tips[0], tips[-1]
     n0, n1 = (np.asarray(n, float) for n in normals)
 
-    def ordered(c, lead, axis, normal):
-        off = "tangent" not in routes or _off_part(checker, lead, axis, normal, r)
-        return {k: c[k] if k != "tangent" or off else None for k in routes}
+    def end(tip, axis, away, normal, at_start):
+        """The candidates of one end in ``routes`` order, and why a kind is refused."""
+        lead = _lead_point(tip, away, normal, r)
+        c = _approach_candidates(tip, axis, lead, normal, clearance, at_start)
 
-    away0, away1 = _unit(tips[0] - tips[1]), _unit(tips[-1] - tips[-2])
-    approach = _choose(
-        checker, f"approach of {name}",
-        ordered(_approach_candidates(t0, axes[0], away0, n0, clearance, r, True),
-                _lead_point(t0, away0, n0, r), axes[0], n0),
-        lambda p, a, t0=t0, a0=axes[0]: (np.vstack([p, t0]), np.vstack([a, a0])))
-    retract = _choose(
-        checker, f"retract of {name}",
-        ordered(_approach_candidates(t1, axes[-1], away1, n1, clearance, r, False),
-                _lead_point(t1, away1, n1, r), axes[-1], n1),
-        lambda p, a, t1=t1, a1=axes[-1]: (np.vstack([t1, p]), np.vstack([a1, a])))
+        def refused(kind):
+            if kind == "tangent" and not _off_part(checker, lead, axis, normal, r):
+                return "its lead point lies on the part: the rapid would end on it"
+            return None
+        return {k: c[k] for k in routes}, refused
+
+    c0, why0 = end(t0, axes[0], _unit(tips[0] - tips[1]), n0, True)
+    approach = _choose(checker, f"approach of {name}", c0,
+                       lambda p, a, t0=t0, a0=axes[0]: (np.vstack([p, t0]), np.vstack([a, a0])),
+                       why0)
+    c1, why1 = end(t1, axes[-1], _unit(tips[-1] - tips[-2]), n1, False)
+    retract = _choose(checker, f"retract of {name}", c1,
+                      lambda p, a, t1=t1, a1=axes[-1]: (np.vstack([t1, p]), np.vstack([a1, a])),
+                      why1)
     return PassEnds(approach, retract, checker.samples, checker.worst)
 
 

@@ -177,7 +177,7 @@ REFINE_ROUNDS = 4
 #: arrivals.
 REFINE_CANDIDATES = 3
 #: Brackets refined at a time (``REFINE_POINTS`` samples each: about PAIRS_BLOCK pairs).
-REFINE_BLOCK = PAIRS_BLOCK // 64
+REFINE_BLOCK = PAIRS_BLOCK // REFINE_POINTS
 
 
 def _disc_heights(points, normals, tips, axes, radius):
