@@ -167,8 +167,8 @@ def sampled_deviation(tip_axis_at, s, radius, points, normals):
 #: Relative slack of the on-disc test, so that the CC point itself (on the rim) counts.
 RIM_SLACK = 1e-9
 #: (design point, sample) pairs per block of :func:`sampled_deviation` (its temporaries
-#: are a few ``(pairs, 3)`` arrays: about 6 MB each).
-PAIRS_BLOCK = 2**18
+#: are a few ``(pairs, 3)`` arrays: about 1.5 MB each).
+PAIRS_BLOCK = 2**16
 #: Points and rounds of the bracket resampling (the bracket shrinks REFINE_POINTS / 2
 #: times a round).
 REFINE_POINTS = 65

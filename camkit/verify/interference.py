@@ -24,8 +24,9 @@ from camkit.verify.distance import SurfaceDistance
 
 __all__ = ["PoseChecks", "InterferenceChecker", "RIM_POINTS", "RINGS", "SIDE_AROUND", "SIDE_LEVELS"]
 
-#: Cutter points projected onto the surface at once (memory: about 1 kB a point).
-CHECK_BLOCK_POINTS = 2**16
+#: Cutter points projected onto the surface at once (memory: about 1 kB a point; blocks
+#: of 2**16 set case C's peak 28 MB higher at the same speed).
+CHECK_BLOCK_POINTS = 2**15
 #: Sample points on the rim of the bottom face.
 RIM_POINTS = 48
 #: Upper bound of the rim samples for tight gouge limits.
