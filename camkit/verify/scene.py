@@ -149,6 +149,11 @@ def _piece_order(n):
 #: The pieces tested one by one first (the CC point's and its neighbours); the others
 #: (the back of the disc, which a lead lifts off the surface) are tested together first.
 FRONT_PIECES = (0, 1, BOTTOM_PIECES - 1)
+#: Segments of a swept-bottom call whose 16-gon test decides whether it runs on the rest:
+#: skipped when it flagged at least COARSE_SKIP_FRACTION of them (it then saves too few
+#: pieces' queries to pay its own; the answers are the same either way).
+COARSE_PROBE = 16
+COARSE_SKIP_FRACTION = 0.75
 BACK_PIECES = tuple(j for j in _piece_order(BOTTOM_PIECES) if j not in FRONT_PIECES)
 
 
@@ -416,14 +421,23 @@ class CollisionScene:
         polygon refines the coarse one (``BOTTOM_POLYGON_SIDES`` is a multiple of
         ``HULL_CIRCLE_POINTS``, same phase), so it lies inside it and every ``H_j`` lies
         inside the 16-gon's hull; a back piece lies in the group's polygon, so its
-        ``H_j`` in the group's hull. The gouge BVH is built here on first use.
+        ``H_j`` in the group's hull. Where the disc is in contact the 16-gon flags nearly
+        every segment (its corners dip below the disc), so after the first
+        ``COARSE_PROBE`` segments of a call it is skipped when it flagged at least
+        ``COARSE_SKIP_FRACTION`` of them: the pieces then decide alone, with the same
+        answers. The gouge BVH is built here on first use.
         """
         n = len(start)
         if not self.has_gouge_mesh or n == 0:
             return np.zeros(n, dtype=bool)
         target = self._gouge_bvh()
         start, end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
-        coarse = self._swept(start, end, _circle(radius, 0.0), target)
+        probe = min(n, COARSE_PROBE)
+        coarse = self._swept(start[:probe], end[:probe], _circle(radius, 0.0), target)
+        if probe < n:  # the rest: the coarse test only where it clears often enough to pay
+            rest = (np.ones(n - probe, bool) if coarse.mean() >= COARSE_SKIP_FRACTION
+                    else self._swept(start[probe:], end[probe:], _circle(radius, 0.0), target))
+            coarse = np.concatenate([coarse, rest])
         todo = np.flatnonzero(coarse)
         if todo.size == 0:
             return coarse
