@@ -149,7 +149,7 @@ def test_the_back_group_holds_the_back_pieces_and_changes_no_flag():
     scene = CollisionScene.build(s, side, limit, r)
     a, b = _random_segments(s, side, limit, np.random.default_rng(5), 80)
     band = scene.near(np.concatenate([a[:, :3, 3], b[:, :3, 3]]), 2 * r)
-    pieces, target = _bottom_pieces(r), band._gouge_bvh()
+    pieces, target = _bottom_pieces(r), _bvh(band.gouge_vertices, band.gouge_faces)
     wa, wb = band._world(a, pieces), band._world(b, pieces)
     every = np.array([any(band._hull_hits(np.concatenate([wa[i, j], wb[i, j]]), target)
                           for j in range(BOTTOM_PIECES)) for i in range(len(a))])
@@ -300,7 +300,7 @@ def test_pieces_flag_every_segment_whose_swept_disc_goes_below_the_gouge_mesh(ca
     a, b = _random_segments(s, side, limit, np.random.default_rng(11), count)
     band = scene.near(np.concatenate([a[:, :3, 3], b[:, :3, 3]]), 2 * R_CUT)
     new = band.swept_bottom_gouges(a, b, R_CUT)
-    old = band._swept(a, b, _circle(R_CUT, 0.0), band._gouge_bvh())
+    old = band._swept(a, b, _circle(R_CUT, 0.0), _bvh(band.gouge_vertices, band.gouge_faces))
     # the mesh lies between limit - 2 eps and limit below the surface
     eps = limit - depth_of(band.gouge_vertices).min()
     assert 0 <= eps <= 0.5 * limit + 1e-12
@@ -343,7 +343,7 @@ def test_pieces_do_not_flag_a_clean_pass_the_16_gon_flags():
     rim = _disc_points(r)[1:721]
     low = (np.einsum("nij,pj->npi", m[:, :3, :3], rim) + m[:, None, :3, 3])[..., 2].min(axis=1)
     assert low.min() > -1e-12 and low.max() < 1e-5           # touching (720 rim samples)
-    old = scene._swept(m[:-1], m[1:], _circle(r, 0.0), scene._gouge_bvh())
+    old = scene._swept(m[:-1], m[1:], _circle(r, 0.0), _bvh(scene.gouge_vertices, scene.gouge_faces))
     new = scene.swept_bottom_gouges(m[:-1], m[1:], r)
     assert old.mean() > 0.25 and not new.any()
 
@@ -358,7 +358,7 @@ def test_pieces_do_not_flag_a_clean_pass_the_16_gon_flags():
     for lead_deg in (20, 30):
         cl = dqm.dq_to_matrix(cutter_poses(origin, frames, lead_deg, 0.0, r))
         m = pose_matrices(cl[:, :3, 3], cl[:, :3, 2])
-        old = band._swept(m[:-1], m[1:], _circle(r, 0.0), band._gouge_bvh())
+        old = band._swept(m[:-1], m[1:], _circle(r, 0.0), _bvh(band.gouge_vertices, band.gouge_faces))
         assert old.mean() > 0.25 and not band.swept_bottom_gouges(m[:-1], m[1:], r).any()
 
 
@@ -385,12 +385,51 @@ def test_bands_never_build_the_whole_gouge_bvh(monkeypatch):
     band.swept_shank_hits(m[:1], m[1:], 0.3, 0.0, 3.0)
     band.intrusion(m, 0.3, 3.0, np.ones(2, bool))
     assert band._gouge is not None and scene._gouge is None
-    assert len(band.gouge_faces) in built and len(scene.gouge_faces) not in built
+    built.remove(len(scene.clear_faces))                     # the shank's clearance BVH
+    assert len(built) == 1 and 0 < built[0] <= len(band.gouge_faces)
     band.near(pts[:10], 0.5)                                   # a band of a band: same
     assert scene._gouge is None
-    # the whole scene builds its own on its own first swept bottom test
+    # the whole scene builds its own on its own first swept bottom test, of the faces
+    # those discs can reach
     scene.swept_bottom_gouges(m[:1], m[1:], 0.3)
-    assert scene._gouge is not None and len(scene.gouge_faces) in built
+    assert scene._gouge is not None and len(built) == 2 and built[1] < len(scene.gouge_faces)
+
+
+def test_the_gouge_bvh_holds_what_the_discs_reach_and_grows_when_they_leave_it(monkeypatch):
+    """The gouge BVH holds only the faces near the disc centres' paths it was asked
+    about, and a later call whose discs go elsewhere rebuilds it with those too: the flags
+    of every call are those of the whole mesh's BVH (same pieces, same answers), and a
+    call whose discs stay where the first went builds nothing."""
+    built = []
+
+    def counting_bvh(vertices, faces):
+        built.append(len(faces))
+        return _bvh(vertices, faces)
+
+    r = R_CUT
+    s, side, limit, _, _ = CASES["paper surface"]()
+    scene = CollisionScene.build(s, side, limit, r)
+    a, b = _random_segments(s, side, limit, np.random.default_rng(21), 60)
+    whole = _bvh(scene.gouge_vertices, scene.gouge_faces)
+    pieces = _bottom_pieces(r)
+
+    def every(a, b):
+        wa, wb = scene._world(a, pieces), scene._world(b, pieces)
+        return np.array([any(scene._hull_hits(np.concatenate([wa[i, j], wb[i, j]]), whole)
+                             for j in range(BOTTOM_PIECES)) for i in range(len(a))])
+
+    monkeypatch.setattr(scene_module, "_bvh", counting_bvh)
+    away = a.copy()
+    away[:, :3, 3] += 100.0 * r                               # no face within reach: no BVH
+    assert not scene.swept_bottom_gouges(away, away, r).any() and not built
+    first = np.argsort(a[:, 0, 3])[: len(a) // 2]            # one side of the surface first
+    rest = np.setdiff1d(np.arange(len(a)), first)
+    for part, builds in ((first, 1), (rest, 2), (first, 2)):
+        flags = scene.swept_bottom_gouges(a[part], b[part], r)
+        np.testing.assert_array_equal(flags, every(a[part], b[part]))
+        assert len(built) == builds
+    assert 0 < every(a, b).sum() < len(a)
+    assert built[0] < built[1] < len(scene.gouge_faces)
 
 
 def test_band_keeps_large_faces_whose_vertices_are_out_of_reach():

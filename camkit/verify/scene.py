@@ -23,8 +23,11 @@ segments misses nothing between samples. The bottom disc is tested in two stages
 ``BOTTOM_PIECES`` fan-shaped pieces of a finer circumscribed polygon, one piece at a time.
 
 The fine gouge BVH is built on first use of :meth:`CollisionScene.swept_bottom_gouges` on
-that scene object: a scene whose only role is to hand out per-pass bands
-(:meth:`CollisionScene.near`) never builds the BVH of the whole (fine) tessellation.
+that scene object, and only of the faces the swept discs it is asked about can reach
+(within ``GOUGE_BVH_REACH`` radii of their centres' paths; rebuilt with more of them when
+a later call's discs leave that, :meth:`CollisionScene._gouge_target`): a scene whose only
+role is to hand out per-pass bands (:meth:`CollisionScene.near`) never builds the BVH of
+the whole (fine) tessellation, and a pass's band builds that of its discs' footprint.
 
 fcl objects hold the GIL and cannot be pickled: they stay inside this module.
 """
@@ -93,6 +96,16 @@ def _faces_within(vertices, faces, points, reach):
     """The faces ``(k, 3)`` that may come within ``reach`` of ``points`` (:func:`faces_near`)."""
     tree = point_tree(np.asarray(points, dtype=float).reshape(-1, 3))
     return faces[faces_near(vertices, faces, tree, reach)]
+
+
+def _segment_points(a, b, spacing):
+    """Points on the segments ``a[k] -> b[k]`` ``(k, 3)``, both ends included, no farther
+    apart than ``spacing``: ``(m, 3)``."""
+    n = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / spacing).astype(int))
+    k = np.repeat(np.arange(len(a)), n + 1)
+    first = np.cumsum(n + 1) - (n + 1)
+    t = (np.arange(len(k)) - first[k]) / n[k]
+    return a[k] + t[:, None] * (b[k] - a[k])
 
 
 def _bvh(vertices, faces):
@@ -183,6 +196,14 @@ assert 2 * len(_back_group(1.0)) <= FCL_BRUTE_FORCE_VERTICES
 
 #: Chordal error of the fine (gouge) tessellation, as a fraction of the gouge limit.
 GOUGE_MESH_FRACTION = 0.5
+#: Every point of the swept bottom's hulls lies within this many radii of the segment
+#: between the disc centres (the corners of the circumscribed 16-gon, which holds the
+#: pieces' polygons).
+DISC_REACH = 1.0 / np.cos(np.pi / HULL_CIRCLE_POINTS)
+#: The gouge BVH holds the faces within this many radii of its seeds (points of the disc
+#: centres' paths it has been asked about); the margin beyond DISC_REACH lets later
+#: calls whose discs stay near (the next round's motion, the GOTO path) use it as built.
+GOUGE_BVH_REACH = 1.5
 #: Chordal error of the coarse (clearance) tessellation, as a fraction of the cutter
 #: radius: the shank test only needs a mesh that encloses the surface.
 CLEARANCE_MESH_FRACTION = 0.05
@@ -230,6 +251,8 @@ class CollisionScene:
     _gouge: fcl.CollisionObject | None = field(init=False, repr=False, default=None)
     _clear: fcl.CollisionObject | None = field(init=False, repr=False, default=None)
     _points: cKDTree | None = field(init=False, repr=False, default=None)
+    # the seeds of ``_gouge`` (points of disc-centre paths), their k-d tree and the radius
+    _cover: tuple | None = field(init=False, repr=False, default=None)
 
     def _lazy(self, name, make):
         obj = getattr(self, name)
@@ -238,9 +261,38 @@ class CollisionScene:
             object.__setattr__(self, name, obj)
         return obj
 
-    def _gouge_bvh(self) -> fcl.CollisionObject:
-        """The BVH of the gouge mesh, built on first use (memory: some 500 bytes a face)."""
-        return self._lazy("_gouge", lambda: _bvh(self.gouge_vertices, self.gouge_faces))
+    def _gouge_target(self, start, end, radius) -> fcl.CollisionObject | None:
+        """The BVH of the gouge faces that the swept discs of the segments
+        ``(start[k], end[k])`` can reach (None: there are none); built on first use,
+        rebuilt (its seeds and these) when some of these discs leave what it holds
+        (memory: some 500 bytes a face).
+
+        Why it holds every face a hull can touch: a hull point lies within
+        ``DISC_REACH r`` of a point ``q`` of the segment between the two disc centres
+        (the tips); ``q`` is within ``c / 4`` of one of the points sampled on that
+        segment ``c / 2`` apart, ``c = (GOUGE_BVH_REACH - DISC_REACH) r``, and those are
+        within ``c / 2`` of a seed (else the BVH is rebuilt with them as seeds); so the
+        hull point is within ``GOUGE_BVH_REACH r`` of a seed, and :func:`faces_near`
+        keeps every face with a point that close.
+        """
+        slack = (GOUGE_BVH_REACH - DISC_REACH) * radius
+        pts = _segment_points(start[:, :3, 3], end[:, :3, 3], 0.5 * slack)
+        cover = self._cover
+        if cover is not None and cover[2] == radius:
+            far = cover[1].query(pts)[0] > 0.5 * slack
+            if not far.any():
+                return self._gouge
+            pts = np.concatenate([cover[0], pts[far]])
+        tree = point_tree(pts)
+        faces = self.gouge_faces[faces_near(self.gouge_vertices, self.gouge_faces, tree,
+                                            GOUGE_BVH_REACH * radius)]
+        used, inverse = np.unique(faces, return_inverse=True)
+        object.__setattr__(self, "_gouge", None)  # the old tree freed before the new one
+        if len(faces):  # none: no disc comes near the mesh (FCL cannot take an empty BVH)
+            object.__setattr__(self, "_gouge", _bvh(self.gouge_vertices[used],
+                                                    inverse.reshape(-1, 3).astype(np.int32)))
+        object.__setattr__(self, "_cover", (pts, tree, radius))
+        return self._gouge
 
     def _clear_bvh(self) -> fcl.CollisionObject:
         return self._lazy("_clear", lambda: _bvh(self.clear_vertices, self.clear_faces))
@@ -425,13 +477,15 @@ class CollisionScene:
         every segment (its corners dip below the disc), so after the first
         ``COARSE_PROBE`` segments of a call it is skipped when it flagged at least
         ``COARSE_SKIP_FRACTION`` of them: the pieces then decide alone, with the same
-        answers. The gouge BVH is built here on first use.
+        answers. The gouge BVH is built here on first use (:meth:`_gouge_target`).
         """
         n = len(start)
         if not self.has_gouge_mesh or n == 0:
             return np.zeros(n, dtype=bool)
-        target = self._gouge_bvh()
         start, end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+        target = self._gouge_target(start, end, radius)
+        if target is None:  # no gouge face within reach of these discs
+            return np.zeros(n, dtype=bool)
         probe = min(n, COARSE_PROBE)
         coarse = self._swept(start[:probe], end[:probe], _circle(radius, 0.0), target)
         if probe < n:  # the rest: the coarse test only where it clears often enough to pay
