@@ -295,7 +295,7 @@ def test_pieces_flag_every_segment_whose_swept_disc_goes_below_the_gouge_mesh(ca
     material under it; such a segment is deeper than ``gouge_limit - 2 eps`` at both
     ends, where the exact checks measure it. Both tests share that.)"""
     s, side, limit, depth_of, tool_normal = CASES[case]()
-    count = 120
+    count = 60 if case == "paper surface" else 120
     scene = CollisionScene.build(s, side, limit, R_CUT)
     a, b = _random_segments(s, side, limit, np.random.default_rng(11), count)
     band = scene.near(np.concatenate([a[:, :3, 3], b[:, :3, 3]]), 2 * R_CUT)

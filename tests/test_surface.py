@@ -324,29 +324,6 @@ def test_tessellation_bound_and_orientation(paper):
                   > 0.9)
 
 
-def test_tessellation_grades_its_grid_strip_by_strip(paper, monkeypatch):
-    """The grid's spans are cut into strips whose cell counts follow their own curvature:
-    fewer triangles than one uniform grid over the patch, the bound still held (measured
-    on the faces, an independent projection), and still a conforming mesh (every edge in
-    one face on the boundary or two inside, no T-junction)."""
-    import camkit.geometry.tessellate as tm
-
-    tol = 5e-4
-    graded = paper.tessellate(tol)
-    monkeypatch.setattr(tm, "TESS_SUBSPANS", 1)
-    uniform = paper.tessellate(tol)
-    assert len(graded.faces) < 0.8 * len(uniform.faces)
-    assert 0 < graded.chordal_error <= tol
-    assert _true_mesh_error(paper, graded, np.random.default_rng(15), 4000) <= graded.chordal_error
-    edges = np.sort(graded.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    _, counts = np.unique(edges, axis=0, return_counts=True)
-    assert counts.max() == 2
-    once = np.unique(edges, axis=0, return_counts=True)[0][counts == 1]
-    uv = graded.uv[once.ravel()].reshape(-1, 2, 2)
-    on_edge = np.isclose(uv, 0.0) | np.isclose(uv, 1.0)
-    assert np.all((on_edge[:, 0, 0] & on_edge[:, 1, 0]) | (on_edge[:, 0, 1] & on_edge[:, 1, 1]))
-
-
 def test_tessellation_sphere_rational():
     s, R, c = sphere()
     t = s.tessellate(1e-3)

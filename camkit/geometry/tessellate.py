@@ -1,12 +1,7 @@
 """Tessellation of a :class:`~camkit.geometry.surface.Surface` into a conforming triangle
 mesh with a chordal error bound.
 
-The mesh is a tensor grid of parameters refined per span until the bound holds. The
-spans are the knot spans, each that needs more than one cell cut into up to
-``TESS_SUBSPANS`` equal parts, so that the grid's spacing follows the curvature strip by
-strip (a single Bezier patch would otherwise be one span, meshed everywhere at the density
-its most curved corner needs; the paper surface at a 5e-5 tolerance: 579k triangles
-against 884k):
+The mesh is a tensor grid of parameters refined per knot span until the bound holds:
 
 1. Per knot span, sample ``|Suu|, |Suv|, |Svv|`` on a
    ``TESS_SAMPLES_PER_SPAN``-squared grid (times :data:`TESS_SAFETY`) and choose cell
@@ -44,10 +39,6 @@ if TYPE_CHECKING:
 
 __all__ = ["Tessellation", "tessellate"]
 
-#: Equal parts a knot span is cut into at most (the grid's spans; no more than its first
-#: cell count). The grid stays a conforming tensor grid (no cracks), each span's cell count
-#: the most any strip across it needs.
-TESS_SUBSPANS = 8
 #: Sampled second-derivative maxima are multiplied by this before use in the bound.
 TESS_SAFETY = 1.25
 #: Samples per knot span and direction for the initial second-derivative estimate.
@@ -146,8 +137,6 @@ def tessellate(surface: Surface, chordal_tolerance: float, region=None) -> Tesse
         raise ValueError("chordal_tolerance must be a positive finite number")
     bu, bv = _breakpoints(surface, region)
     cu, cv = _initial_counts(surface, tol, bu, bv)
-    bu, bv = _graded(bu, cu), _graded(bv, cv)
-    cu, cv = _initial_counts(surface, tol, bu, bv)
     for _round in range(TESS_MAX_ROUNDS):
         u, v, span_u, span_v = _grid_params(bu, bv, cu, cv)
         (Muu, Muv, Mvv), P, dev = _cell_errors(surface, u, v)
@@ -200,15 +189,6 @@ def _breakpoints(surface: Surface, region) -> tuple[np.ndarray, np.ndarray]:
                              f"({b[0]}, {b[-1]})")
         out.append(np.concatenate([[lo], b[(b > lo) & (b < hi)], [hi]]))
     return out[0], out[1]
-
-
-def _graded(b: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """The breakpoints ``b`` with each span cut into ``min(TESS_SUBSPANS, count)`` equal
-    parts, ``counts`` its first cell count: a span meshed with a single cell (a flat one)
-    stays whole, a curved one gets strips whose counts follow their own curvature."""
-    parts = np.minimum(TESS_SUBSPANS, np.maximum(counts, 1))
-    inner = [b[i] + np.arange(k) / k * (b[i + 1] - b[i]) for i, k in enumerate(parts)]
-    return np.append(np.concatenate(inner), b[-1])
 
 
 def _initial_counts(surface: Surface, tol: float, bu: np.ndarray,

@@ -164,7 +164,7 @@ def _piece_order(n):
 FRONT_PIECES = (0, 1, BOTTOM_PIECES - 1)
 #: Segments of a swept-bottom call whose 16-gon test decides whether it runs on the rest:
 #: skipped when it flagged at least COARSE_SKIP_FRACTION of them (it then saves too few
-#: pieces' queries to pay its own; the answers are the same either way).
+#: pieces' queries to pay its own; skipping it can only add flags, at FCL's tolerance).
 COARSE_PROBE = 16
 COARSE_SKIP_FRACTION = 0.75
 BACK_PIECES = tuple(j for j in _piece_order(BOTTOM_PIECES) if j not in FRONT_PIECES)
@@ -476,8 +476,13 @@ class CollisionScene:
         ``H_j`` in the group's hull. Where the disc is in contact the 16-gon flags nearly
         every segment (its corners dip below the disc), so after the first
         ``COARSE_PROBE`` segments of a call it is skipped when it flagged at least
-        ``COARSE_SKIP_FRACTION`` of them: the pieces then decide alone, with the same
-        answers. The gouge BVH is built here on first use (:meth:`_gouge_target`).
+        ``COARSE_SKIP_FRACTION`` of them: the pieces then decide alone. That gives the
+        same answers up to FCL's own tolerance, and can only add flags: where a piece's
+        hull comes within about 1e-7 of the mesh, GJK may find it touching while the
+        16-gon's hull around it is reported clear (seen with near-flat discs on a plane;
+        none in the speed cases' 8000 segments). The same tolerance holds for the back
+        group, which may clear a back piece that alone would touch. The gouge BVH is
+        built here on first use (:meth:`_gouge_target`).
         """
         n = len(start)
         if not self.has_gouge_mesh or n == 0:
