@@ -267,7 +267,8 @@ class CollisionScene:
         rebuilt (its seeds and these) when some of these discs leave what it holds
         (memory: some 500 bytes a face).
 
-        Why it holds every face a hull can touch: a hull point lies within
+        Why it holds every face a hull can touch (the matrices rigid, as every pose of
+        camkit is): a hull point lies within
         ``DISC_REACH r`` of a point ``q`` of the segment between the two disc centres
         (the tips); ``q`` is within ``c / 4`` of one of the points sampled on that
         segment ``c / 2`` apart, ``c = (GOUGE_BVH_REACH - DISC_REACH) r``, and those are
