@@ -100,7 +100,7 @@ FP_MARGIN_ULPS = 4096
 NOT_CERTIFIED_SLACK = 1.0
 #: Motion segments certified at a time (each chunk with its own pools of pieces): the
 #: pools set the helper's memory (case C of bench/speed.py: 117 MB peak RSS at 8 against
-#: 172 MB at 16, the same bounds, some 15 % more time off the run's critical path).
+#: 172 MB at 16, the same bounds, about 18 % more time off the run's critical path).
 CERT_CHUNK_SEGMENTS = 8
 #: Once the deepest point found is within the resolution of the limit (so that it no
 #: longer moves the threshold), the witness search runs every this many levels only.

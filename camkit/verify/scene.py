@@ -98,6 +98,13 @@ def _faces_within(vertices, faces, points, reach):
     return faces[faces_near(vertices, faces, tree, reach)]
 
 
+def _submesh(vertices, faces):
+    """The vertices ``faces (k, 3)`` use and the faces renumbered into them:
+    ``((m, 3) float, (k, 3) int32)``."""
+    used, inverse = np.unique(faces, return_inverse=True)
+    return vertices[used], inverse.reshape(-1, 3).astype(np.int32)
+
+
 def _segment_points(a, b, spacing):
     """Points on the segments ``a[k] -> b[k]`` ``(k, 3)``, both ends included, no farther
     apart than ``spacing``: ``(m, 3)``."""
@@ -251,7 +258,7 @@ class CollisionScene:
     _gouge: fcl.CollisionObject | None = field(init=False, repr=False, default=None)
     _clear: fcl.CollisionObject | None = field(init=False, repr=False, default=None)
     _points: cKDTree | None = field(init=False, repr=False, default=None)
-    # the seeds of ``_gouge`` (points of disc-centre paths), their k-d tree and the radius
+    # the k-d tree of the seeds of ``_gouge`` (points of disc-centre paths) and the radius
     _cover: tuple | None = field(init=False, repr=False, default=None)
 
     def _lazy(self, name, make):
@@ -278,21 +285,19 @@ class CollisionScene:
         """
         slack = (GOUGE_BVH_REACH - DISC_REACH) * radius
         pts = _segment_points(start[:, :3, 3], end[:, :3, 3], 0.5 * slack)
-        cover = self._cover
-        if cover is not None and cover[2] == radius:
-            far = cover[1].query(pts)[0] > 0.5 * slack
+        if self._cover is not None and self._cover[1] == radius:
+            seeds = self._cover[0]
+            far = seeds.query(pts)[0] > 0.5 * slack
             if not far.any():
                 return self._gouge
-            pts = np.concatenate([cover[0], pts[far]])
+            pts = np.concatenate([seeds.data, pts[far]])
         tree = point_tree(pts)
         faces = self.gouge_faces[faces_near(self.gouge_vertices, self.gouge_faces, tree,
                                             GOUGE_BVH_REACH * radius)]
-        used, inverse = np.unique(faces, return_inverse=True)
         object.__setattr__(self, "_gouge", None)  # the old tree freed before the new one
         if len(faces):  # none: no disc comes near the mesh (FCL cannot take an empty BVH)
-            object.__setattr__(self, "_gouge", _bvh(self.gouge_vertices[used],
-                                                    inverse.reshape(-1, 3).astype(np.int32)))
-        object.__setattr__(self, "_cover", (pts, tree, radius))
+            object.__setattr__(self, "_gouge", _bvh(*_submesh(self.gouge_vertices, faces)))
+        object.__setattr__(self, "_cover", (tree, radius))
         return self._gouge
 
     def _clear_bvh(self) -> fcl.CollisionObject:
@@ -399,8 +404,7 @@ class CollisionScene:
         if not self.has_gouge_mesh:
             return self
         faces = _faces_within(self.gouge_vertices, self.gouge_faces, points, reach)
-        used, inverse = np.unique(faces, return_inverse=True)
-        band = CollisionScene(self.gouge_vertices[used], inverse.reshape(-1, 3).astype(np.int32),
+        band = CollisionScene(*_submesh(self.gouge_vertices, faces),
                               self.clear_vertices, self.clear_faces, self.gouge_limit,
                               self.surface_points, self.surface_uv, self.clear_uv,
                               self.clear_tolerance)
