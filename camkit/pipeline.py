@@ -18,7 +18,7 @@ import json
 import os
 import sys
 import time
-from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -63,6 +63,7 @@ from camkit.toolpath.plan import (
     certificate_line,
     plan_pass,
 )
+from camkit.verify.helper import Helper
 from camkit.verify.motion_check import Limits, MotionCheck
 from camkit.verify.obstacles import load_fixtures, merge_obstacles, patch_obstacles
 from camkit.verify.scene import CLEARANCE_MESH_FRACTION
@@ -251,9 +252,6 @@ class RunContext:
     patch : str, tuple or None
         What it machines: an item of :func:`machined_blocks` (a patch of a multi-patch
         file, a block of joined patches; None: the file's one surface).
-    certifier : Executor or None
-        A helper process that computes the passes' certificates (``verification:
-        sampled``) while this one checks the machine's path; None: in this process.
     """
 
     config: PipelineConfig
@@ -262,7 +260,6 @@ class RunContext:
     interpolation: RationalInterpolation
     apt_tol: float
     patch: str | tuple | None = None
-    certifier: Executor | None = None
 
     @property
     def surface(self) -> Surface:
@@ -576,7 +573,7 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
     op = ctx.config.operation
     t = time.perf_counter()
     band = ctx.verifier.for_pass(curve)
-    certify = None if ctx.certifier is None else (lambda mo: band.certify_in(ctx.certifier, mo))
+    certify = None if band.helper is None else band.certify_in
     res = plan_pass(curve, band, ctx.settings, ctx.interpolation,
                     progress=(lambda m: _say(progress, m)) if progress else None, certify=certify)
     times["plan"] += time.perf_counter() - t
@@ -693,10 +690,11 @@ def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
             and op.verification == "sampled"):
         # one pass in this process: a second core computes its certificate meanwhile; the
         # helper starts before the scenes are built, so that it holds none of their memory
-        with ProcessPoolExecutor(max_workers=1, **worker_pool_options()) as helper:
-            helper.submit(int).result()
-            ctxs = [replace(run_context(config, progress, stages, patch=n), certifier=helper)
-                    for n in patches]
+        with ProcessPoolExecutor(max_workers=1, **worker_pool_options()) as pool:
+            pool.submit(int).result()
+            helper = Helper(pool)
+            ctxs = [run_context(config, progress, stages, patch=n) for n in patches]
+            ctxs = [replace(c, verifier=replace(c.verifier, helper=helper)) for c in ctxs]
             return _plan_with(ctxs, None, progress, stages)
     ctxs = [run_context(config, progress, stages, patch=n) for n in patches]
     if executor is None and workers > 1:

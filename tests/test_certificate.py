@@ -308,17 +308,18 @@ def _saddle_config(tmp_path, verification):
 
 def test_a_helper_process_computes_the_same_certificate(tmp_path):
     """With a second worker a one-pass run computes the certificate in a helper process
-    while it checks the machine's path: the same certificate and outputs as in this
-    process."""
+    (begun before the confirmation) while it checks the machine's path, and half of the
+    larger batches of exact checks before that: the same certificate, figures and outputs
+    as in this process."""
     out = []
     for workers in (1, 2):
         cfg = _saddle_config(tmp_path, "sampled")
         cfg["operation"]["workers"] = workers
         res = camkit.run(cfg, write=False)
-        cert = dict(res.summary["passes"][0]["certificate"])
-        assert cert.pop("seconds") > 0
-        out.append((cert, res.passes[0].tips))
-    assert out[0][0] == out[1][0] and out[0][0]["certified"]
+        passes = json.loads(json.dumps(res.summary["passes"]))
+        assert passes[0]["certificate"].pop("seconds") > 0
+        out.append((passes, res.passes[0].tips))
+    assert out[0][0] == out[1][0] and out[0][0][0]["certificate"]["certified"]
     np.testing.assert_array_equal(out[0][1], out[1][1])
 
 

@@ -58,7 +58,7 @@ class StubInterpolation:
         self.builds += 1
         return cls
 
-    def verify(self, path, curve, cls, verifier, samples_per_segment):
+    def verify(self, path, curve, cls, verifier, samples_per_segment, ahead=None):
         w = cls.w
         fit_w = w[:-1] + 0.4 * np.diff(w)
         fit_h = np.where(np.diff(w) > self.max_gap, 2 * verifier.limits.deviation, 0.0)

@@ -11,6 +11,7 @@ pass. Two interpolations:
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -35,8 +36,9 @@ class Interpolation(Protocol):
         """The path through the CLs (their poses already sign-aligned)."""
 
     def verify(self, path, curve: PassCurve, cls: PassCLs, verifier: Verifier,
-               samples_per_segment: int) -> MotionCheck:
-        """Check the whole path."""
+               samples_per_segment: int, ahead: Callable | None = None) -> MotionCheck:
+        """Check the whole path; ``ahead(path)`` is called once the path's own checks
+        pass, before any further confirmation (work that may start early)."""
 
     def contacts(self, path, x, cls: PassCLs, radius: float):
         """CC-curve points of the poses at path parameters ``x`` and a running-parameter
@@ -67,8 +69,13 @@ class RationalInterpolation:
         return motion
 
     def verify(self, path: RationalMotion, curve: PassCurve, cls: PassCLs, verifier: Verifier,
-               samples_per_segment: int) -> MotionCheck:
+               samples_per_segment: int, ahead: Callable | None = None) -> MotionCheck:
+        """The motion's checks (:meth:`Verifier.verify_motion`); where they pass,
+        ``ahead(path)`` (a certificate begun beside what follows) and the confirmation at
+        the GOTO samples (:meth:`Verifier.confirm`)."""
         check = verifier.verify_motion(path, curve, cls.w, samples_per_segment)
+        if check.ok and ahead is not None:
+            ahead(path)
         if check.ok and self.confirm_tolerance > 0:
             check = verifier.confirm(path, curve, check, self.confirm_tolerance)
         return check
@@ -114,7 +121,9 @@ class LinearInterpolation:
         return LinearPath(m[:, :3, 3], m[:, :3, 2])
 
     def verify(self, path: LinearPath, curve: PassCurve, cls: PassCLs, verifier: Verifier,
-               samples_per_segment: int) -> MotionCheck:
+               samples_per_segment: int, ahead: Callable | None = None) -> MotionCheck:
+        """The poly-line's checks (:meth:`Verifier.verify_polyline`); ``ahead`` is not
+        called (a poly-line has no certificate)."""
         return verifier.verify_polyline(path.tips, path.axes, curve, self.samples_per_move,
                                         self.fitness_per_cl * len(cls))
 

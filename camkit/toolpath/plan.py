@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass
 
 import numpy as np
@@ -243,7 +244,8 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         :meth:`Verifier.certify`. With ``verification: sampled`` it decides nothing, and it
         may return a ``concurrent.futures.Future`` (computed beside the work that follows,
         :meth:`Verifier.certify_in`), which :attr:`PassResult.certificate` then holds for
-        the caller to resolve.
+        the caller to resolve; it is then called as soon as the motion's own checks pass,
+        before the confirmation at its GOTO samples, and dropped if that fails.
 
     Returns
     -------
@@ -273,10 +275,13 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         cls = _smooth(curve, cls, verifier, accept)
     rounds, history = [], []
     certificate = None
+    deferred = certify is not None and settings.verification == "sampled"
     for it in range(settings.max_iterations + 1):
         cls = cls.aligned()
         path = interpolation.build(cls, radius)
-        check = interpolation.verify(path, curve, cls, verifier, settings.samples_per_segment)
+        begun = []  # a deferred certificate starts before the confirmation (it rarely fails)
+        check = interpolation.verify(path, curve, cls, verifier, settings.samples_per_segment,
+                                     ahead=(lambda p, b=begun: b.append(certify(p))) if deferred else None)
         pf, ff = check.pose_fails, check.fit_fails
         rounds.append(Round(len(cls), check.max_gouge, check.max_deviation, check.collisions,
                             int(pf.sum()), int(ff.sum()), check.hull_flags))
@@ -287,9 +292,10 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
                      f"{int(pf.sum())} gouging/colliding poses, {int(ff.sum())} points out of "
                      f"tolerance")
         certificate = None
+        if begun and not check.ok and isinstance(begun[0], Future):
+            begun[0].cancel()  # the confirmation failed: not the motion to certify
         if check.ok and isinstance(path, RationalMotion):
-            deferred = certify is not None and settings.verification == "sampled"
-            certificate = certify(path) if deferred else verifier.certify(path)
+            certificate = (begun[0] if begun else certify(path)) if deferred else verifier.certify(path)
             if progress and not deferred:
                 progress(f"pass {curve.label} round {it}: " + certificate_line(certificate))
         decided = (not settings.correct or

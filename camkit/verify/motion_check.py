@@ -180,12 +180,12 @@ def check_poses(verifier: Verifier, pose_at, x, limits: Limits, prove_clear: boo
 
     def exact(m, side_mask):
         if not prove_clear:
-            out = checker.check(m, side_mask=side_mask)
+            out = verifier.exact(m, side_mask)
         else:
             clear = verifier.clear_of_part(m)
             out = PoseChecks.zeros(len(m))
             if not clear.all():
-                out = out.put(~clear, checker.check(m[~clear], side_mask=side_mask[~clear]))
+                out = out.put(~clear, verifier.exact(m[~clear], side_mask[~clear]))
         if obstacles is not None:
             out = out.with_obstacle(obstacles.depth(m, cutter, grow)[0])
         return out

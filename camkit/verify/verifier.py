@@ -33,6 +33,7 @@ from camkit.options import OPERATION_DEFAULTS
 from camkit.toolpath.frames import PassCurve, cutter_poses, local_frames, tool_side_sign
 from camkit.verify import motion_check as mc
 from camkit.verify.distance import SurfaceDistance
+from camkit.verify.helper import Helper
 from camkit.verify.interference import InterferenceChecker, PoseChecks
 from camkit.verify.motion_check import Limits, MotionCheck
 from camkit.verify.obstacles import Obstacles
@@ -78,6 +79,10 @@ class Verifier:
     obstacles : Obstacles or None
         Meshes the whole tool must never touch: fixtures, and the other patches of the
         part moved into the material by the gouge limit (:mod:`camkit.verify.obstacles`).
+    helper : Helper or None
+        A second process for a one-pass run (:mod:`camkit.verify.helper`): it computes
+        the certificate beside the work that follows (:meth:`certify_in`) and, while
+        idle, half of each large batch of exact checks (:meth:`exact`). None: all here.
     """
 
     surface: Surface
@@ -87,6 +92,7 @@ class Verifier:
     checker: InterferenceChecker
     scene: CollisionScene
     obstacles: Obstacles | None = None
+    helper: Helper | None = None
 
     # ------------------------------------------------------------------ derived contexts
     def near(self, points, reach) -> Verifier:
@@ -128,13 +134,23 @@ class Verifier:
             clear[clear] = np.isfinite(sd) & (sd > 0.0)
         return clear
 
+    def exact(self, matrices, side_mask) -> PoseChecks:
+        """The exact narrow phase at poses ``(n, 4, 4)``, the side measured where
+        ``side_mask (n,)`` is set (:meth:`InterferenceChecker.check`); half of a large
+        batch in the :attr:`helper` process when it is idle (the same numbers)."""
+        m = np.asarray(matrices, dtype=float).reshape(-1, 4, 4)
+        mask = np.asarray(side_mask, dtype=bool)
+        if self.helper is None:
+            return self.checker.check(m, side_mask=mask)
+        return self.helper.split_check(self.checker, m, mask)
+
     def check_matrices(self, matrices) -> PoseChecks:
         """Exact gouge and collision at poses ``(n, 4, 4)``, the side measured where the
         FCL clearance mesh touches the shank."""
         c = self.cutter
         side = self.scene.shank_hits(matrices, c.radius, self.checker.side_z_min, c.length,
                                      c.holder)
-        out = self.checker.check(matrices, side_mask=side)
+        out = self.exact(matrices, side)
         if self.obstacles is not None:
             out = out.with_obstacle(self.obstacles.depth(matrices, c, self.limits.obstacle_margin)[0])
         return out
@@ -227,13 +243,13 @@ class Verifier:
                               z_split=self.checker.side_z_min, resolution=resolution,
                               distance=self.checker.distance)
 
-    def certify_in(self, executor, motion: RationalMotion, resolution: float | None = None):
-        """:meth:`certify` as a task of ``executor`` (a process pool): a
+    def certify_in(self, motion: RationalMotion, resolution: float | None = None):
+        """:meth:`certify` as a task of the :attr:`helper` process: a
         ``concurrent.futures.Future`` of the same :class:`Certificate`. The task gets this
         verifier without its FCL objects (they cannot be pickled; the certificate needs
-        none of them)."""
-        return executor.submit(_certify, replace(self, scene=None, obstacles=None), motion,
-                               resolution)
+        none of them) and without the helper."""
+        return self.helper.submit(_certify, replace(self, scene=None, obstacles=None,
+                                                    helper=None), motion, resolution)
 
     def confirm(self, motion: RationalMotion, curve: PassCurve, check: MotionCheck,
                 tolerance: float) -> MotionCheck:

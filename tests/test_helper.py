@@ -1,0 +1,87 @@
+"""camkit.verify.helper: the second process of a one-pass run checks half of a batch of
+poses and gets the same numbers, bit for bit; it is used only while idle."""
+from concurrent.futures import Future, ProcessPoolExecutor
+
+import numpy as np
+import pytest
+import surfaces
+
+from camkit.cutter import FlatEndCutter
+from camkit.geometry import dualquat as dqm
+from camkit.io.surface_file import surface_from_dict
+from camkit.toolpath.frames import PassCurve, cutter_poses, local_frames
+from camkit.verify import helper as hmod
+from camkit.verify.helper import SPLIT_MIN_POSES, Helper
+from camkit.verify.verifier import Limits, build_verifier
+
+R, L = 0.3, 2.0
+
+
+@pytest.fixture(scope="module")
+def verifier():
+    s = surface_from_dict(surfaces.saddle())
+    return build_verifier(s, FlatEndCutter(R, L), Limits(deviation=0.01, gouge=0.001), "+normal")
+
+
+def _poses(verifier, n, seed=0):
+    """``n`` poses along the pass ``u = 0.4`` with random lead, tilt and lift (some gouge,
+    some are clear): ``(n, 4, 4)``."""
+    rng = np.random.default_rng(seed)
+    curve = PassCurve(verifier.surface, "v", 0.4, verifier.side)
+    w = np.sort(rng.uniform(0.05, 0.95, n))
+    origin, rot = local_frames(curve, w)
+    lift = rng.uniform(-0.01, 0.01, (n, 1)) * np.array([0.0, 0.0, 1.0])
+    poses = cutter_poses(origin + lift, rot, rng.uniform(0, 15, n), rng.uniform(-10, 10, n), R)
+    return dqm.dq_to_matrix(poses)
+
+
+def _same(a, b):
+    for f in ("gouge", "gouge_uv", "collision", "collision_uv", "obstacle"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+
+
+def test_a_batch_split_with_the_worker_gives_the_same_numbers_bit_for_bit(verifier):
+    m = _poses(verifier, 3 * SPLIT_MIN_POSES + 5)
+    side = np.random.default_rng(1).random(len(m)) < 0.5
+    whole = verifier.checker.check(m, side_mask=side)
+    assert whole.gouge.max() > 0 and (whole.gouge == 0).any()  # both kinds in the batch
+    with ProcessPoolExecutor(max_workers=1) as pool:
+        helper = Helper(pool)
+        calls = []
+        real = helper.submit
+        helper.submit = lambda *a: calls.append(a) or real(*a)
+        for _ in range(2):  # the second batch: the checker is not sent again
+            _same(helper.split_check(verifier.checker, m, side), whole)
+        assert len(calls) == 2 and calls[0][2] is verifier.checker and calls[1][2] is None
+        assert 0 < len(calls[0][3]) < len(m)
+        assert helper.idle()
+
+
+def test_the_verifier_splits_only_while_the_worker_is_idle(verifier):
+    """A certificate still being computed keeps every batch in this process; small
+    batches never go."""
+    m = _poses(verifier, 2 * SPLIT_MIN_POSES, seed=2)
+    side = np.zeros(len(m), bool)
+
+    class Recording:
+        def __init__(self):
+            self.tasks = []
+
+        def submit(self, fn, *args):
+            self.tasks.append(fn)
+            f = Future()
+            f.set_result(fn(*args))
+            return f
+
+    ex = Recording()
+    v = verifier.__class__(**{**verifier.__dict__, "helper": Helper(ex)})
+    _same(v.exact(m[:SPLIT_MIN_POSES - 1], side[:SPLIT_MIN_POSES - 1]),
+          verifier.checker.check(m[:SPLIT_MIN_POSES - 1], side_mask=side[:SPLIT_MIN_POSES - 1]))
+    assert ex.tasks == []
+    busy = Future()  # a certificate under way
+    v.helper._pending.append(busy)
+    _same(v.exact(m, side), verifier.checker.check(m, side_mask=side))
+    assert ex.tasks == []
+    busy.set_result(None)
+    _same(v.exact(m, side), verifier.checker.check(m, side_mask=side))
+    assert ex.tasks == [hmod._check_part]
