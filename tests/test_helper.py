@@ -12,6 +12,7 @@ from camkit.io.surface_file import surface_from_dict
 from camkit.toolpath.frames import PassCurve, cutter_poses, local_frames
 from camkit.verify import helper as hmod
 from camkit.verify.helper import SPLIT_MIN_POSES, Helper
+from camkit.verify.interference import PoseChecks
 from camkit.verify.verifier import Limits, build_verifier
 
 R, L = 0.3, 2.0
@@ -51,10 +52,20 @@ def test_a_batch_split_with_the_worker_gives_the_same_numbers_bit_for_bit(verifi
         real = helper.submit
         helper.submit = lambda *a: calls.append(a) or real(*a)
         for _ in range(2):  # the second batch: the checker is not sent again
-            _same(helper.split_check(verifier.checker, m, side), whole)
+            near, far = helper.split(verifier.checker, "check", {"matrices": m, "side_mask": side})
+            _same(PoseChecks.concatenate([near, far]), whole)
         assert len(calls) == 2 and calls[0][2] is verifier.checker and calls[1][2] is None
-        assert 0 < len(calls[0][3]) < len(m)
+        assert 0 < len(calls[0][4]["matrices"]) < len(m)
         assert helper.idle()
+        # the surface points' intrusion test, its k-d tree rebuilt in the worker
+        samples = verifier.scene.samples
+        shank = np.arange(len(m)) % 3 == 0
+        args = {"radius": R, "length": L, "holder": None}
+        whole = samples.intrusion(m, shank=shank, **args)
+        assert whole[0].max() > 0 and np.isnan(whole[1]).any()
+        near, far = helper.split(samples, "intrusion", {"matrices": m, "shank": shank}, **args)
+        for a, b, c in zip(whole, near, far, strict=True):
+            np.testing.assert_array_equal(a, np.concatenate([b, c]))
 
 
 def test_the_verifier_splits_only_while_the_worker_is_idle(verifier):
@@ -84,4 +95,4 @@ def test_the_verifier_splits_only_while_the_worker_is_idle(verifier):
     assert ex.tasks == []
     busy.set_result(None)
     _same(v.exact(m, side), verifier.checker.check(m, side_mask=side))
-    assert ex.tasks == [hmod._check_part]
+    assert ex.tasks == [hmod._call_part]

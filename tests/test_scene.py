@@ -379,7 +379,7 @@ def test_bands_never_build_the_whole_gouge_bvh(monkeypatch):
     pts = s.evaluate(np.full(50, 0.3), np.linspace(0, 1, 50))
     band = scene.near(pts, 0.75)
     assert band._gouge is None and band.has_gouge_mesh
-    assert band._clear is scene._clear and band._points is scene._points
+    assert band._clear is scene._clear and band._samples is scene._samples
     m = pose_matrices(pts[20:22] + 0.01 * np.array([0, 0, 1.0]), np.tile([0, 0, 1.0], (2, 1)))
     band.swept_bottom_gouges(m[:1], m[1:], 0.3)
     band.swept_shank_hits(m[:1], m[1:], 0.3, 0.0, 3.0)

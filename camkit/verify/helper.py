@@ -7,14 +7,15 @@ holds none of the scenes' memory) and does two things for the pass:
 
 - its certificate (:meth:`~camkit.verify.verifier.Verifier.certify_in`), beside the
   checks of the machine's path that follow it;
-- until then, the second half of each large batch of exact pose checks
-  (:meth:`split_check`): the exact narrow phase is numpy only and needs no FCL object, so
-  the worker gets the :class:`~camkit.verify.interference.InterferenceChecker` once and
-  the pose matrices of each batch.
+- until then, the second half of each large batch of exact pose checks and of surface
+  points' intrusion tests (:meth:`split`): both are numpy only and need no FCL object, so
+  the worker gets the :class:`~camkit.verify.interference.InterferenceChecker` and the
+  :class:`~camkit.verify.scene.SurfaceSamples` once and the pose matrices of each batch.
 
-Results do not depend on the split: the exact check of a pose is computed from that pose
-alone (per-point seeds and Newton iterations, blocks of whole poses), so a batch checked
-in two halves gives the same numbers, bit for bit, as in one (tests/test_helper.py). The
+Results do not depend on the split: each pose's figures are computed from that pose
+alone (per-point seeds and Newton iterations, blocks of whole poses; a k-d tree ball and
+its points), so a batch checked in two parts gives the same numbers, bit for bit, as in
+one (tests/test_helper.py). The
 split is taken only when the worker is idle, so a certificate is never delayed by it, and
 which batches were split (a matter of timing) changes no figure of a run.
 """
@@ -22,8 +23,6 @@ from __future__ import annotations
 
 import itertools
 from concurrent.futures import Executor, Future
-
-import numpy as np
 
 __all__ = ["Helper", "SPLIT_MIN_POSES", "SPLIT_SHARE"]
 
@@ -33,8 +32,9 @@ SPLIT_MIN_POSES = 32
 #: The share of a split batch the worker checks (the two processes run at one speed).
 SPLIT_SHARE = 0.5
 
-#: In the worker: the checkers it was sent, by token (one per context of the run: few).
-_WORKER_CHECKERS: dict = {}
+#: In the worker: the objects it was sent, by token (a checker and the surface samples of
+#: each context of the run: few).
+_WORKER_OBJECTS: dict = {}
 
 
 class Helper:
@@ -63,49 +63,55 @@ class Helper:
         self._pending = [f for f in self._pending if not f.done()]
         return not self._pending
 
-    def split_check(self, checker, matrices: np.ndarray, side_mask: np.ndarray):
-        """``checker.check(matrices, side_mask)`` with the worker checking the second
-        part of the batch while this process checks the first, when the batch has at
-        least ``SPLIT_MIN_POSES`` poses and the worker is idle; else here alone.
+    def split(self, obj, method: str, per_pose: dict, **fixed):
+        """``getattr(obj, method)(**per_pose, **fixed)`` over a batch of poses, the worker
+        taking the second part of it while this process computes the first, when the
+        batch has at least ``SPLIT_MIN_POSES`` poses and the worker is idle; else here
+        alone.
 
         Parameters
         ----------
-        checker : InterferenceChecker
-        matrices : (n, 4, 4) ndarray
-        side_mask : (n,) bool ndarray
+        obj : object
+            Picklable, with the per-pose method ``method`` (a result per pose computed
+            from that pose alone): an ``InterferenceChecker``, a ``SurfaceSamples``. It
+            is sent to the worker once.
+        method : str
+        per_pose : dict of str to ndarray
+            The per-pose arguments, each of length ``n``.
+        **fixed
+            The other arguments, the same for every pose.
 
         Returns
         -------
-        PoseChecks
-            Equal to ``checker.check(matrices, side_mask=side_mask)``.
+        first, second
+            The method's results on the two parts (``second`` None: not split).
         """
-        from camkit.verify.interference import PoseChecks
-
-        n = len(matrices)
+        n = len(next(iter(per_pose.values())))
+        call = getattr(obj, method)
         if n < SPLIT_MIN_POSES or not self.idle():
-            return checker.check(matrices, side_mask=side_mask)
+            return call(**per_pose, **fixed), None
         h = n - int(round(SPLIT_SHARE * n))
-        token, first = self._token(checker)
-        far = self.submit(_check_part, token, checker if first else None, matrices[h:],
-                          side_mask[h:])
-        near = checker.check(matrices[:h], side_mask=side_mask[:h])
-        return PoseChecks.concatenate([near, far.result()])
+        token, first = self._token(obj)
+        far = self.submit(_call_part, token, obj if first else None, method,
+                          {k: a[h:] for k, a in per_pose.items()}, fixed)
+        near = call(**{k: a[:h] for k, a in per_pose.items()}, **fixed)
+        return near, far.result()
 
-    def _token(self, checker) -> tuple[int, bool]:
-        """The worker's name for ``checker`` and whether it is sent for the first time.
-        The checker is held here, so its ``id`` is not reused while it has a token."""
-        held = self._tokens.get(id(checker))
-        if held is not None and held[1] is checker:
+    def _token(self, obj) -> tuple[int, bool]:
+        """The worker's name for ``obj`` and whether it is sent for the first time. The
+        object is held here, so its ``id`` is not reused while it has a token."""
+        held = self._tokens.get(id(obj))
+        if held is not None and held[1] is obj:
             return held[0], False
         token = next(self._count)
-        self._tokens[id(checker)] = (token, checker)
+        self._tokens[id(obj)] = (token, obj)
         return token, True
 
 
-def _check_part(token: int, checker, matrices, side_mask):
-    """In the worker: the exact checks of one part of a batch (:meth:`Helper.split_check`).
-    The worker is a single process and takes its tasks in order, so a checker arrives
-    with the first task of its token."""
-    if checker is not None:
-        _WORKER_CHECKERS[token] = checker
-    return _WORKER_CHECKERS[token].check(matrices, side_mask=side_mask)
+def _call_part(token: int, obj, method: str, per_pose: dict, fixed: dict):
+    """In the worker: one part of a batch (:meth:`Helper.split`). The worker is a single
+    process and takes its tasks in order, so an object arrives with the first task of its
+    token."""
+    if obj is not None:
+        _WORKER_OBJECTS[token] = obj
+    return getattr(_WORKER_OBJECTS[token], method)(**per_pose, **fixed)

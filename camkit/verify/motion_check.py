@@ -231,8 +231,7 @@ def check_poses(verifier: Verifier, pose_at, x, limits: Limits, prove_clear: boo
         shk = np.zeros(len(xk), bool)
         np.logical_or.at(shk, inverse, np.tile(sh, 3))
         xs.append(xk)
-        parts.append(PoseChecks(*scene.intrusion(pose_at(xk), cutter.radius, cutter.length, shk,
-                                                  cutter.holder)))
+        parts.append(verifier.intrusion(pose_at(xk), shk))
         if fx.any():  # an obstacle still flagged between clear samples counts as touched
             d, _ = obstacles.swept_depth(pose_at(lo[fx]), pose_at(hi[fx]), cutter, grow)
             xs.append(0.5 * (lo[fx] + hi[fx]))

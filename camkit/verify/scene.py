@@ -42,7 +42,7 @@ from scipy.spatial import cKDTree
 from camkit.cutter import FlatEndCutter
 from camkit.geometry.nearest import point_tree
 
-__all__ = ["CollisionScene", "HULL_CIRCLE_POINTS"]
+__all__ = ["CollisionScene", "SurfaceSamples", "HULL_CIRCLE_POINTS"]
 
 #: FCL finds support points of a ``Convex`` with up to this many vertices by a scan.
 FCL_BRUTE_FORCE_VERTICES = 32
@@ -221,6 +221,84 @@ MAX_GOUGE_MESH_TRIANGLES = 2_000_000
 
 
 @dataclass(frozen=True, eq=False)
+class SurfaceSamples:
+    """Points on the surface itself and their parameters, with a k-d tree over them (built
+    on first use): what :meth:`intrusion` tests against the cutter solid. Holds no FCL
+    object, so it pickles (without its tree) to a helper process that tests part of a
+    batch (:mod:`camkit.verify.helper`).
+
+    Attributes
+    ----------
+    points : (p, 3) ndarray
+    uv : (p, 2) ndarray
+    """
+
+    points: np.ndarray
+    uv: np.ndarray
+    _tree: cKDTree | None = field(init=False, repr=False, default=None)
+
+    def __reduce__(self):
+        return SurfaceSamples, (self.points, self.uv)
+
+    def tree(self) -> cKDTree:
+        if self._tree is None:
+            object.__setattr__(self, "_tree", point_tree(self.points))
+        return self._tree
+
+    def intrusion(self, matrices, radius, length, shank, holder=None):
+        """How deep the surface's points lie inside the cutter solid, per pose.
+
+        The narrow phase of last resort where FCL keeps flagging a swept segment whose
+        sampled exact checks pass: a feature narrower than the spacing of the cutter's
+        sample circles (a rib, a bulge) still has tessellation vertices inside the
+        cutter. A vertex inside is ``min(z, r - rho, L - z)`` deep; it counts toward the
+        gouge when its nearest cutter face is the bottom, else toward the collision (as
+        does a vertex inside the holder, :meth:`FlatEndCutter.depth_inside`).
+
+        Parameters
+        ----------
+        matrices : (n, 4, 4) ndarray
+        radius, length : float
+        shank : (n,) bool ndarray
+            Test the whole cylinder and the holder (else only the slab ``z <= radius`` at
+            the bottom).
+        holder : Holder, optional
+
+        Returns
+        -------
+        gouge, gouge_uv, collision, collision_uv : (n,), (n, 2), (n,), (n, 2) ndarray
+            Depths, and surface parameters of the deepest vertex (NaN where none is
+            inside), in the field order of ``PoseChecks``.
+        """
+        m = np.asarray(matrices, dtype=float).reshape(-1, 4, 4)
+        gouge = np.zeros(len(m))
+        collision = np.zeros(len(m))
+        guv = np.full((len(m), 2), np.nan)
+        cuv = np.full((len(m), 2), np.nan)
+        tool = FlatEndCutter(radius, length, holder)
+        for k in range(len(m)):  # per pose: a kd-tree ball, then the points near it
+            top, wide = (tool.top, tool.max_radius) if shank[k] else (min(radius, length), radius)
+            centre = m[k, :3, 3] + 0.5 * top * m[k, :3, 2]
+            idx = self.tree().query_ball_point(centre, float(np.hypot(wide, 0.5 * top)))
+            if not idx:
+                continue
+            local = (self.points[idx] - m[k, :3, 3]) @ m[k, :3, :3]
+            depth = tool.depth_inside(local)
+            inside = (depth > 0) & (local[:, 2] < top)
+            if not inside.any():
+                continue
+            local, depth = local[inside], depth[inside]
+            uv = self.uv[np.asarray(idx)[inside]]
+            rho, z = np.hypot(local[:, 0], local[:, 1]), local[:, 2]
+            bottom = (z <= radius - rho) & (z < length)
+            for mask, out, out_uv in ((bottom, gouge, guv), (~bottom, collision, cuv)):
+                if mask.any():
+                    j = np.argmax(np.where(mask, depth, -np.inf))
+                    out[k], out_uv[k] = depth[j], uv[j]
+        return gouge, guv, collision, cuv
+
+
+@dataclass(frozen=True, eq=False)
 class CollisionScene:
     """FCL BVHs of the design surface, offset for conservative gouge and clearance tests.
 
@@ -254,10 +332,10 @@ class CollisionScene:
     clear_uv: np.ndarray
     clear_tolerance: float
     # built on first use (``_lazy``); a band from ``band`` or ``near`` shares its parent's ``_clear``
-    # and ``_points`` (same meshes), but has its own ``_gouge``
+    # and ``_samples`` (same meshes), but has its own ``_gouge``
     _gouge: fcl.CollisionObject | None = field(init=False, repr=False, default=None)
     _clear: fcl.CollisionObject | None = field(init=False, repr=False, default=None)
-    _points: cKDTree | None = field(init=False, repr=False, default=None)
+    _samples: SurfaceSamples | None = field(init=False, repr=False, default=None)
     # the k-d tree of the seeds of ``_gouge`` (points of disc-centre paths) and the radius
     _cover: tuple | None = field(init=False, repr=False, default=None)
 
@@ -303,8 +381,10 @@ class CollisionScene:
     def _clear_bvh(self) -> fcl.CollisionObject:
         return self._lazy("_clear", lambda: _bvh(self.clear_vertices, self.clear_faces))
 
-    def _point_tree(self) -> cKDTree:
-        return self._lazy("_points", lambda: point_tree(self.surface_points))
+    @property
+    def samples(self) -> SurfaceSamples:
+        """:attr:`surface_points` and :attr:`surface_uv` with their k-d tree."""
+        return self._lazy("_samples", lambda: SurfaceSamples(self.surface_points, self.surface_uv))
 
     @property
     def has_gouge_mesh(self) -> bool:
@@ -409,7 +489,7 @@ class CollisionScene:
                               self.surface_points, self.surface_uv, self.clear_uv,
                               self.clear_tolerance)
         object.__setattr__(band, "_clear", self._clear_bvh())
-        object.__setattr__(band, "_points", self._point_tree())
+        object.__setattr__(band, "_samples", self.samples)
         return band
 
     @staticmethod
@@ -535,56 +615,9 @@ class CollisionScene:
         return hits
 
     def intrusion(self, matrices, radius, length, shank, holder=None):
-        """How deep the surface's points lie inside the cutter solid, per pose.
-
-        The narrow phase of last resort where FCL keeps flagging a swept segment whose
-        sampled exact checks pass: a feature narrower than the spacing of the cutter's
-        sample circles (a rib, a bulge) still has tessellation vertices inside the
-        cutter. A vertex inside is ``min(z, r - rho, L - z)`` deep; it counts toward the
-        gouge when its nearest cutter face is the bottom, else toward the collision (as
-        does a vertex inside the holder, :meth:`FlatEndCutter.depth_inside`).
-
-        Parameters
-        ----------
-        matrices : (n, 4, 4) ndarray
-        radius, length : float
-        shank : (n,) bool ndarray
-            Test the whole cylinder and the holder (else only the slab ``z <= radius`` at
-            the bottom).
-        holder : Holder, optional
-
-        Returns
-        -------
-        gouge, gouge_uv, collision, collision_uv : (n,), (n, 2), (n,), (n, 2) ndarray
-            Depths, and surface parameters of the deepest vertex (NaN where none is
-            inside), in the field order of ``PoseChecks``.
-        """
-        m = np.asarray(matrices, dtype=float).reshape(-1, 4, 4)
-        gouge = np.zeros(len(m))
-        collision = np.zeros(len(m))
-        guv = np.full((len(m), 2), np.nan)
-        cuv = np.full((len(m), 2), np.nan)
-        tool = FlatEndCutter(radius, length, holder)
-        for k in range(len(m)):  # per pose: a kd-tree ball, then the points near it
-            top, wide = (tool.top, tool.max_radius) if shank[k] else (min(radius, length), radius)
-            centre = m[k, :3, 3] + 0.5 * top * m[k, :3, 2]
-            idx = self._point_tree().query_ball_point(centre, float(np.hypot(wide, 0.5 * top)))
-            if not idx:
-                continue
-            local = (self.surface_points[idx] - m[k, :3, 3]) @ m[k, :3, :3]
-            depth = tool.depth_inside(local)
-            inside = (depth > 0) & (local[:, 2] < top)
-            if not inside.any():
-                continue
-            local, depth = local[inside], depth[inside]
-            uv = self.surface_uv[np.asarray(idx)[inside]]
-            rho, z = np.hypot(local[:, 0], local[:, 1]), local[:, 2]
-            bottom = (z <= radius - rho) & (z < length)
-            for mask, out, out_uv in ((bottom, gouge, guv), (~bottom, collision, cuv)):
-                if mask.any():
-                    j = np.argmax(np.where(mask, depth, -np.inf))
-                    out[k], out_uv[k] = depth[j], uv[j]
-        return gouge, guv, collision, cuv
+        """How deep the surface's points lie inside the cutter solid, per pose
+        (:meth:`SurfaceSamples.intrusion` of :attr:`samples`)."""
+        return self.samples.intrusion(matrices, radius, length, shank, holder)
 
     def shank_hits(self, matrices, radius, z_min, length, holder=None, grow=0.0):
         """Per pose: does the shank cylinder ``z_min <= z <= length`` (or the holder above

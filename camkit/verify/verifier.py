@@ -142,7 +142,24 @@ class Verifier:
         mask = np.asarray(side_mask, dtype=bool)
         if self.helper is None:
             return self.checker.check(m, side_mask=mask)
-        return self.helper.split_check(self.checker, m, mask)
+        near, far = self.helper.split(self.checker, "check", {"matrices": m, "side_mask": mask})
+        return near if far is None else PoseChecks.concatenate([near, far])
+
+    def intrusion(self, matrices, shank) -> PoseChecks:
+        """How deep the scene's surface points lie inside the cutter at poses
+        ``(n, 4, 4)`` (the whole tool where ``shank (n,)``, else its bottom slab;
+        :meth:`CollisionScene.intrusion`), as checks; split with the :attr:`helper` as
+        :meth:`exact` is."""
+        m = np.asarray(matrices, dtype=float).reshape(-1, 4, 4)
+        shank = np.asarray(shank, dtype=bool)
+        c = self.cutter
+        if self.helper is None:
+            return PoseChecks(*self.scene.intrusion(m, c.radius, c.length, shank, c.holder))
+        near, far = self.helper.split(self.scene.samples, "intrusion",
+                                      {"matrices": m, "shank": shank}, radius=c.radius,
+                                      length=c.length, holder=c.holder)
+        parts = [near] if far is None else [near, far]
+        return PoseChecks(*(np.concatenate(f) for f in zip(*parts, strict=True)))
 
     def check_matrices(self, matrices) -> PoseChecks:
         """Exact gouge and collision at poses ``(n, 4, 4)``, the side measured where the
