@@ -88,7 +88,10 @@ def faces_near(vertices, faces, tree, reach):
     v, f = vertices, faces
     centre = (v[f[:, 0]] + v[f[:, 1]] + v[f[:, 2]]) / 3.0
     size = np.max([np.linalg.norm(v[f[:, i]] - centre, axis=1) for i in range(3)], axis=0)
-    d, _ = tree.query(centre)
+    # a search bounded by the largest distance that can count stops early on far faces
+    # (their distance comes back inf): the same mask, several times faster on a band
+    bound = float(reach + size.max(initial=0.0))
+    d, _ = tree.query(centre, distance_upper_bound=np.nextafter(bound, np.inf))
     return d <= reach + size
 
 
@@ -209,8 +212,10 @@ GOUGE_MESH_FRACTION = 0.5
 DISC_REACH = 1.0 / np.cos(np.pi / HULL_CIRCLE_POINTS)
 #: The gouge BVH holds the faces within this many radii of its seeds (points of the disc
 #: centres' paths it has been asked about); the margin beyond DISC_REACH lets later
-#: calls whose discs stay near (the next round's motion, the GOTO path) use it as built.
-GOUGE_BVH_REACH = 1.5
+#: calls whose discs stay near (the confirmation, the GOTO path: within a small fraction
+#: of the gouge limit) use it as built. 1.5 held 25 % more faces in case C (147k against
+#: 118k: 15 MB and 0.15 s more) for no rebuild fewer.
+GOUGE_BVH_REACH = 1.2
 #: Chordal error of the coarse (clearance) tessellation, as a fraction of the cutter
 #: radius: the shank test only needs a mesh that encloses the surface.
 CLEARANCE_MESH_FRACTION = 0.05
@@ -444,13 +449,16 @@ class CollisionScene:
     def band(self, surface, side, points, reach):
         """A scene for cutting near ``points``: the fine gouge mesh tessellated only on
         the parameter rectangle of the clearance-mesh faces that come within ``reach``
-        of ``points``, then cut to the faces within reach (:meth:`near`).
+        of ``points``.
 
         Every surface point within ``reach`` of a point lies on a clearance face whose
         centroid is within ``reach`` plus the face's size (plus the mesh's chordal error)
-        of it, so the rectangle of those faces' vertices holds the whole band. Returns
-        this scene cut by :meth:`near` where it already has a fine mesh, and itself
-        (no gouge mesh) when the band's mesh would be too large.
+        of it, so the rectangle of those faces' vertices holds the whole band. The
+        rectangle's mesh is not cut further to the faces within reach: the gouge BVH
+        holds only the faces the swept discs can reach anyway (:meth:`_gouge_target`),
+        and on a pass's band the cut removed some 17 % of the faces for a tenth of a
+        second or more. Returns this scene cut by :meth:`near` where it already has a
+        fine mesh, and itself (no gouge mesh) when the band's mesh would be too large.
         """
         if self.has_gouge_mesh:
             return self.near(points, reach)
@@ -465,7 +473,7 @@ class CollisionScene:
             return self
         self._clear_bvh()  # built once here, so that every band shares it
         fine = self._with_fine(surface, side, region)
-        return self if fine is None else fine.near(points, reach)
+        return self if fine is None else fine
 
     def near(self, points, reach):
         """The same scene with the gouge mesh cut down to the faces that come within
