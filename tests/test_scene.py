@@ -23,6 +23,7 @@ from camkit.verify.scene import (
     _bottom_pieces,
     _bvh,
     _circle,
+    _front_group,
 )
 
 fcl = pytest.importorskip("fcl")
@@ -135,16 +136,23 @@ def test_bottom_pieces_cover_the_disc_inside_the_16_gon():
     assert np.linalg.norm(pieces[:, 1:, :2], axis=2).max() <= r / np.cos(np.pi / BOTTOM_POLYGON_SIDES) + 1e-15
 
 
-def test_the_back_group_holds_the_back_pieces_and_changes_no_flag():
-    """Front and back pieces are all the pieces; every vertex of a back piece lies in the
-    group's hull (so the group at two poses holds each piece's hull); and on random
-    segments of the paper surface the staged test flags exactly where some piece's hull
-    at the two poses meets the gouge mesh."""
+def test_the_groups_hold_their_pieces_and_change_no_flag():
+    """Front and back pieces are all the pieces; every vertex of a front (back) piece
+    lies in the front (back) group's hull (so the group at two poses holds each piece's
+    hull), and both groups fit FCL's vertex scan at two poses; and on random segments of
+    the paper surface the staged test flags exactly where some piece's hull at the two
+    poses meets the gouge mesh."""
     r = R_CUT
     assert sorted(FRONT_PIECES + BACK_PIECES) == list(range(BOTTOM_PIECES))
-    eq = ConvexHull(_back_group(r)[:, :2]).equations
-    back = _bottom_pieces(r)[list(BACK_PIECES)][..., :2].reshape(-1, 2)
-    assert np.all(back @ eq[:, :2].T + eq[:, 2] <= 1e-12)
+    for group, members in ((_front_group, FRONT_PIECES), (_back_group, BACK_PIECES)):
+        poly = group(r)
+        assert np.all(poly[:, 2] == 0) and 2 * len(poly) <= FCL_BRUTE_FORCE_VERTICES
+        eq = ConvexHull(poly[:, :2]).equations
+        held = _bottom_pieces(r)[list(members)][..., :2].reshape(-1, 2)
+        assert np.all(held @ eq[:, :2].T + eq[:, 2] <= 1e-12)
+        others = [j for j in range(BOTTOM_PIECES) if j not in members]
+        centres = _bottom_pieces(r)[others][:, 1:, :2].mean(axis=1)  # not the others
+        assert np.all(np.max(centres @ eq[:, :2].T + eq[:, 2], axis=1) > 0)
     s, side, limit, _, _ = CASES["paper surface"]()
     scene = CollisionScene.build(s, side, limit, r)
     a, b = _random_segments(s, side, limit, np.random.default_rng(5), 80)

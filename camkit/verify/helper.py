@@ -28,7 +28,7 @@ __all__ = ["Helper", "SPLIT_MIN_POSES", "SPLIT_SHARE"]
 
 #: Batches of fewer poses are checked in this process (below it the worker's round trip,
 #: about 1 ms, is a large part of the saving).
-SPLIT_MIN_POSES = 32
+SPLIT_MIN_POSES = 8
 #: The share of a split batch the worker checks (the two processes run at one speed).
 SPLIT_SHARE = 0.5
 

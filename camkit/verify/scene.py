@@ -178,30 +178,48 @@ FRONT_PIECES = (0, 1, BOTTOM_PIECES - 1)
 COARSE_PROBE = 16
 COARSE_SKIP_FRACTION = 0.75
 BACK_PIECES = tuple(j for j in _piece_order(BOTTOM_PIECES) if j not in FRONT_PIECES)
+#: Sides of the polygon that holds the front pieces for their first, common test: the
+#: finest that the fine polygon refines and whose 135 deg of it fit FCL's vertex scan.
+FRONT_GROUP_SIDES = 28
+assert BOTTOM_POLYGON_SIDES % FRONT_GROUP_SIDES == 0
 
 
-def _back_group(radius):
-    """A convex polygon holding the back pieces (``BACK_PIECES``): ``(m, 3)``.
+def _fan_group(radius, pieces, sides, cut):
+    """A convex polygon holding the fan pieces ``pieces`` (consecutive around the disc,
+    the angle ``cut`` not among them): ``(m, 3)``.
 
-    Those pieces fill the finer polygon between the rays at angles ``a0 < a1`` through
-    their outermost vertices; the finer polygon lies inside the circumscribed
-    ``HULL_CIRCLE_POINTS``-gon, so the pieces lie in the part of the 16-gon between the
-    rays, which is the hull of the centre, the rays' points on the 16-gon and its vertices
+    Those pieces fill the finer polygon between the rays at angles ``a0 < a1`` (measured
+    from ``cut``) through their outermost vertices; the finer polygon lies inside the
+    circumscribed ``sides``-gon (``BOTTOM_POLYGON_SIDES`` is a multiple of ``sides``, same
+    phase: it refines it), so the pieces lie in the part of the ``sides``-gon between the
+    rays, which is the hull of the centre, the rays' points on it and its vertices
     between them: this polygon.
     """
-    pieces = _bottom_pieces(radius)
-    ang = np.mod(np.arctan2(pieces[..., 1], pieces[..., 0]), 2 * np.pi)[:, 1:]
-    a0, a1 = ang[min(BACK_PIECES)].min(), ang[max(BACK_PIECES)].max()  # pieces 2 .. n - 2
-    step = 2 * np.pi / HULL_CIRCLE_POINTS
-    th = (np.arange(HULL_CIRCLE_POINTS) + 0.5) * step            # the 16-gon's vertices
-    rays = np.array([a0, a1])
+    fan = _bottom_pieces(radius)[list(pieces)][:, 1:]
+    ang = np.mod(np.arctan2(fan[..., 1], fan[..., 0]) - cut, 2 * np.pi)
+    a0, a1 = ang.min(), ang.max()
+    step = 2 * np.pi / sides
+    th = np.mod((np.arange(sides) + 0.5) * step - cut, 2 * np.pi)  # the sides-gon's vertices
+    rays = np.array([a0, a1]) + cut
     tangent = np.round(rays / step) * step                       # the edges the rays cross
     ends = radius / np.cos(rays - tangent)
     ends = np.stack([ends * np.cos(rays), ends * np.sin(rays), np.zeros(2)], axis=1)
-    return np.concatenate([np.zeros((1, 3)), ends, _circle(radius, 0.0)[(th > a0) & (th < a1)]])
+    return np.concatenate([np.zeros((1, 3)), ends, _circle(radius, 0.0, sides)[(th > a0) & (th < a1)]])
 
 
-assert 2 * len(_back_group(1.0)) <= FCL_BRUTE_FORCE_VERTICES
+def _back_group(radius):
+    """The polygon holding the back pieces (``BACK_PIECES``, from the 16-gon)."""
+    return _fan_group(radius, BACK_PIECES, HULL_CIRCLE_POINTS, 0.0)
+
+
+def _front_group(radius):
+    """The polygon holding the front pieces (``FRONT_PIECES``, from the
+    ``FRONT_GROUP_SIDES``-gon, whose corners stay closer to the circle than the 16-gon's:
+    a coarse corner near the CC point would reach below the disc where it is in contact)."""
+    return _fan_group(radius, FRONT_PIECES, FRONT_GROUP_SIDES, np.pi)
+
+
+assert 2 * max(len(_back_group(1.0)), len(_front_group(1.0))) <= FCL_BRUTE_FORCE_VERTICES
 
 
 #: Chordal error of the fine (gouge) tessellation, as a fraction of the gouge limit.
@@ -560,21 +578,23 @@ class CollisionScene:
         against ``3.9e-4 r`` out for the 112-gon.
 
         Cost: the 16-gon hull is tested first, and the pieces only where it hits: the
-        front ones (``FRONT_PIECES``, the CC point's first) one by one, then the hull of
-        a polygon holding the back ones (:func:`_back_group`) at both poses, and the back
-        pieces one by one only where that hits. Neither stage changes an answer: the fine
-        polygon refines the coarse one (``BOTTOM_POLYGON_SIDES`` is a multiple of
-        ``HULL_CIRCLE_POINTS``, same phase), so it lies inside it and every ``H_j`` lies
-        inside the 16-gon's hull; a back piece lies in the group's polygon, so its
-        ``H_j`` in the group's hull. Where the disc is in contact the 16-gon flags nearly
+        hull of a polygon holding the front ones (``FRONT_PIECES``, the CC point's and
+        its neighbours; :func:`_front_group`) at both poses, those pieces one by one only
+        where that hits, then the same for the back ones (:func:`_back_group`). Neither
+        stage changes an answer: the fine polygon refines the coarse one
+        (``BOTTOM_POLYGON_SIDES`` is a multiple of ``HULL_CIRCLE_POINTS``, same phase), so
+        it lies inside it and every ``H_j`` lies inside the 16-gon's hull; a piece lies in
+        its group's polygon, so its ``H_j`` in the group's hull. The front group clears
+        most segments that clear at all with one query instead of three (the speed
+        cases: 33 % fewer queries in A, 9 % in C). Where the disc is in contact the 16-gon flags nearly
         every segment (its corners dip below the disc), so after the first
         ``COARSE_PROBE`` segments of a call it is skipped when it flagged at least
         ``COARSE_SKIP_FRACTION`` of them: the pieces then decide alone. That gives the
         same answers up to FCL's own tolerance, and can only add flags: where a piece's
         hull comes within about 1e-7 of the mesh, GJK may find it touching while the
         16-gon's hull around it is reported clear (seen with near-flat discs on a plane;
-        none in the speed cases' 8000 segments). The same tolerance holds for the back
-        group, which may clear a back piece that alone would touch. The gouge BVH is
+        none in the speed cases' 8000 segments). The same tolerance holds for the two
+        groups, which may clear a piece that alone would touch. The gouge BVH is
         built here on first use (:meth:`_gouge_target`).
         """
         n = len(start)
@@ -595,15 +615,17 @@ class CollisionScene:
             return coarse
         pieces = _bottom_pieces(radius)
         a, b = self._world(start[todo], pieces), self._world(end[todo], pieces)
-        group = _back_group(radius)
-        ga, gb = self._world(start[todo], group), self._world(end[todo], group)
+        front, back = _front_group(radius), _back_group(radius)
+        fa, fb = self._world(start[todo], front), self._world(end[todo], front)
+        ga, gb = self._world(start[todo], back), self._world(end[todo], back)
 
         def hits(i, j):
             return self._hull_hits(np.concatenate([a[i, j], b[i, j]]), target)
 
         out = np.zeros(n, dtype=bool)
         for i, k in enumerate(todo):
-            out[k] = (any(hits(i, j) for j in FRONT_PIECES)
+            out[k] = ((self._hull_hits(np.concatenate([fa[i], fb[i]]), target)
+                       and any(hits(i, j) for j in FRONT_PIECES))
                       or (self._hull_hits(np.concatenate([ga[i], gb[i]]), target)
                           and any(hits(i, j) for j in BACK_PIECES)))
         return out
