@@ -96,3 +96,25 @@ def test_the_verifier_splits_only_while_the_worker_is_idle(verifier):
     busy.set_result(None)
     _same(v.exact(m, side), verifier.checker.check(m, side_mask=side))
     assert ex.tasks == [hmod._call_part]
+
+
+def test_a_failing_worker_leaves_the_batch_to_this_process(verifier):
+    """A worker that fails (a broken pool, an object it lost) costs only time: that part
+    is checked here, the same numbers, and the object is sent again next time."""
+    m = _poses(verifier, 2 * SPLIT_MIN_POSES, seed=3)
+    side = np.ones(len(m), bool)
+
+    class Broken:
+        sent = []
+
+        def submit(self, fn, *args):
+            self.sent.append(args[1])
+            f = Future()
+            f.set_exception(RuntimeError("worker gone"))
+            return f
+
+    helper = Helper(Broken())
+    for _ in range(2):
+        near, far = helper.split(verifier.checker, "check", {"matrices": m, "side_mask": side})
+        _same(PoseChecks.concatenate([near, far]), verifier.checker.check(m, side_mask=side))
+    assert all(obj is verifier.checker for obj in Broken.sent) and len(Broken.sent) == 2

@@ -245,7 +245,7 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         may return a ``concurrent.futures.Future`` (computed beside the work that follows,
         :meth:`Verifier.certify_in`), which :attr:`PassResult.certificate` then holds for
         the caller to resolve; it is then called as soon as the motion's own checks pass,
-        before the confirmation at its GOTO samples, and dropped if that fails.
+        before the confirmation at its GOTO samples, and its result ignored if that fails.
 
     Returns
     -------
@@ -293,7 +293,10 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
                      f"tolerance")
         certificate = None
         if begun and not check.ok and isinstance(begun[0], Future):
-            begun[0].cancel()  # the confirmation failed: not the motion to certify
+            # the confirmation failed: not the motion to certify. Its certificate has
+            # mostly begun already (the helper was idle) and then runs to its end, its
+            # result ignored; a later motion's queues behind it
+            begun[0].cancel()
         if check.ok and isinstance(path, RationalMotion):
             certificate = (begun[0] if begun else certify(path)) if deferred else verifier.certify(path)
             if progress and not deferred:

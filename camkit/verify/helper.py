@@ -40,6 +40,11 @@ _WORKER_OBJECTS: dict = {}
 class Helper:
     """A one-worker process pool working for one run's pass (module notes).
 
+    The objects it sends are kept on both sides for the run: a one-pass run has one
+    checker and the surface samples of its band (a link's band shares them), so a few.
+    Where the worker fails (a task raises, the pool breaks), that part of the batch is
+    computed here instead: the same numbers, or the same error.
+
     Parameters
     ----------
     executor : concurrent.futures.Executor
@@ -92,10 +97,14 @@ class Helper:
             return call(**per_pose, **fixed), None
         h = n - int(round(SPLIT_SHARE * n))
         token, first = self._token(obj)
-        far = self.submit(_call_part, token, obj if first else None, method,
-                          {k: a[h:] for k, a in per_pose.items()}, fixed)
+        rest = {k: a[h:] for k, a in per_pose.items()}
+        far = self.submit(_call_part, token, obj if first else None, method, rest, fixed)
         near = call(**{k: a[:h] for k, a in per_pose.items()}, **fixed)
-        return near, far.result()
+        try:
+            return near, far.result()
+        except Exception:  # noqa: BLE001 - the worker failed (or lost the object): here
+            self._tokens.pop(id(obj), None)  # sent again with the next task
+            return near, call(**rest, **fixed)  # raises again if the input is at fault
 
     def _token(self, obj) -> tuple[int, bool]:
         """The worker's name for ``obj`` and whether it is sent for the first time. The

@@ -585,11 +585,12 @@ class CollisionScene:
         (``BOTTOM_POLYGON_SIDES`` is a multiple of ``HULL_CIRCLE_POINTS``, same phase), so
         it lies inside it and every ``H_j`` lies inside the 16-gon's hull; a piece lies in
         its group's polygon, so its ``H_j`` in the group's hull. The front group clears
-        most segments that clear at all with one query instead of three (the speed
-        cases: 33 % fewer queries in A, 9 % in C). Where the disc is in contact the 16-gon flags nearly
-        every segment (its corners dip below the disc), so after the first
-        ``COARSE_PROBE`` segments of a call it is skipped when it flagged at least
-        ``COARSE_SKIP_FRACTION`` of them: the pieces then decide alone. That gives the
+        most segments that clear at all with one query instead of three (of all the FCL
+        queries of the speed cases: 6 % fewer in A, 8 % in C). Where the disc is in
+        contact the 16-gon flags nearly every segment (its corners dip below the disc),
+        so after the first ``COARSE_PROBE`` segments of a call it is skipped when it
+        flagged at least ``COARSE_SKIP_FRACTION`` of them: the pieces then decide alone.
+        That gives the
         same answers up to FCL's own tolerance, and can only add flags: where a piece's
         hull comes within about 1e-7 of the mesh, GJK may find it touching while the
         16-gon's hull around it is reported clear (seen with near-flat discs on a plane;
