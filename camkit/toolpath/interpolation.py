@@ -37,8 +37,8 @@ class Interpolation(Protocol):
 
     def verify(self, path, curve: PassCurve, cls: PassCLs, verifier: Verifier,
                samples_per_segment: int, ahead: Callable | None = None) -> MotionCheck:
-        """Check the whole path; ``ahead(path)`` is called once the path's own checks
-        pass, before any further confirmation (work that may start early)."""
+        """Check the whole path; ``ahead(path)`` is called once the path's checks at its
+        samples pass, before the costlier ones that follow (work that may start early)."""
 
     def contacts(self, path, x, cls: PassCLs, radius: float):
         """CC-curve points of the poses at path parameters ``x`` and a running-parameter
@@ -70,12 +70,10 @@ class RationalInterpolation:
 
     def verify(self, path: RationalMotion, curve: PassCurve, cls: PassCLs, verifier: Verifier,
                samples_per_segment: int, ahead: Callable | None = None) -> MotionCheck:
-        """The motion's checks (:meth:`Verifier.verify_motion`); where they pass,
-        ``ahead(path)`` (a certificate begun beside what follows) and the confirmation at
-        the GOTO samples (:meth:`Verifier.confirm`)."""
-        check = verifier.verify_motion(path, curve, cls.w, samples_per_segment)
-        if check.ok and ahead is not None:
-            ahead(path)
+        """The motion's checks (:meth:`Verifier.verify_motion`, which calls ``ahead(path)``
+        once its samples pass: a certificate begun beside the checks between them) and,
+        where they pass, the confirmation at the GOTO samples (:meth:`Verifier.confirm`)."""
+        check = verifier.verify_motion(path, curve, cls.w, samples_per_segment, ahead=ahead)
         if check.ok and self.confirm_tolerance > 0:
             check = verifier.confirm(path, curve, check, self.confirm_tolerance)
         return check

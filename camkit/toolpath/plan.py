@@ -244,8 +244,9 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         :meth:`Verifier.certify`. With ``verification: sampled`` it decides nothing, and it
         may return a ``concurrent.futures.Future`` (computed beside the work that follows,
         :meth:`Verifier.certify_in`), which :attr:`PassResult.certificate` then holds for
-        the caller to resolve; it is then called as soon as the motion's own checks pass,
-        before the confirmation at its GOTO samples, and its result ignored if that fails.
+        the caller to resolve; it is then called as soon as the motion's checks at its
+        samples pass, before those between them and the confirmation at its GOTO samples,
+        and its result ignored if they fail.
 
     Returns
     -------
@@ -279,7 +280,7 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
     for it in range(settings.max_iterations + 1):
         cls = cls.aligned()
         path = interpolation.build(cls, radius)
-        begun = []  # a deferred certificate starts before the confirmation (it rarely fails)
+        begun = []  # a deferred certificate starts once the samples pass (the rest rarely fails)
         check = interpolation.verify(path, curve, cls, verifier, settings.samples_per_segment,
                                      ahead=(lambda p, b=begun: b.append(certify(p))) if deferred else None)
         pf, ff = check.pose_fails, check.fit_fails
@@ -293,9 +294,9 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
                      f"tolerance")
         certificate = None
         if begun and not check.ok and isinstance(begun[0], Future):
-            # the confirmation failed: not the motion to certify. Its certificate has
-            # mostly begun already (the helper was idle) and then runs to its end, its
-            # result ignored; a later motion's queues behind it
+            # the checks between samples or the confirmation failed: not the motion to
+            # certify. Its certificate has mostly begun already (the helper was idle) and
+            # then runs to its end, its result ignored; a later motion's queues behind it
             begun[0].cancel()
         if check.ok and isinstance(path, RationalMotion):
             certificate = (begun[0] if begun else certify(path)) if deferred else verifier.certify(path)

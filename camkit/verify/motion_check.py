@@ -255,7 +255,7 @@ def sample_parameters(knots, samples_per_segment):
 
 
 def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
-                  samples_per_segment):
+                  samples_per_segment, ahead=None):
     """Check a rational motion of one pass along its whole length.
 
     In two stages: the pose samples and the fitness first; only a motion that passes
@@ -275,6 +275,9 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
     limits : Limits
     samples_per_segment : int
         Pose samples per motion segment and fitness samples per CL interval.
+    ahead : callable, optional
+        ``ahead(motion)`` when the first stage passes, before the second (work that may
+        begin beside it: the certificate, which the between-samples stage rarely undoes).
 
     Returns
     -------
@@ -288,6 +291,8 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
     check = MotionCheck(x, at_samples, w, h, fx, 0, limits)
     if not check.ok:  # the planner adds CLs for these first; between samples once they pass
         return check
+    if ahead is not None:
+        ahead(motion)
     x, checks, flags = check_poses(verifier, motion.matrices, x, limits, known=at_samples)
     return MotionCheck(x, checks, w, h, fx, flags, limits)
 

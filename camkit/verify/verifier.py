@@ -224,11 +224,13 @@ class Verifier:
         return len(x), float(depth[k]), float(x[k])
 
     def verify_motion(self, motion: RationalMotion, curve: PassCurve, w_knots,
-                      samples_per_segment: int, limits: Limits | None = None) -> MotionCheck:
+                      samples_per_segment: int, limits: Limits | None = None,
+                      ahead=None) -> MotionCheck:
         """Check a rational motion of one pass along its whole length
-        (:func:`camkit.verify.motion_check.verify_motion`)."""
+        (:func:`camkit.verify.motion_check.verify_motion`; ``ahead(motion)`` once its
+        samples pass)."""
         return mc.verify_motion(self, motion, curve, w_knots, limits or self.limits,
-                                samples_per_segment)
+                                samples_per_segment, ahead)
 
     def verify_polyline(self, tips, axes, curve: PassCurve, samples_per_move: int,
                         fitness_samples: int, limits: Limits | None = None,
