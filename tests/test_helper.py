@@ -118,3 +118,26 @@ def test_a_failing_worker_leaves_the_batch_to_this_process(verifier):
         near, far = helper.split(verifier.checker, "check", {"matrices": m, "side_mask": side})
         _same(PoseChecks.concatenate([near, far]), verifier.checker.check(m, side_mask=side))
     assert all(obj is verifier.checker for obj in Broken.sent) and len(Broken.sent) == 2
+
+
+def test_a_polylines_fitness_in_the_worker_is_the_same(verifier):
+    """``verify_polyline`` measures its fitness in the helper while it checks the poses
+    (a PolyLine pickles): the same check as without a helper."""
+    from dataclasses import replace
+
+    from camkit.verify.motion_check import PolyLine
+
+    m = _poses(verifier, 40, seed=4)
+    tips, axes = m[:, :3, 3], m[:, :3, 2]
+    curve = PassCurve(verifier.surface, "v", 0.4, verifier.side)
+    alone = verifier.verify_polyline(tips, axes, curve, 2, 200)
+    with ProcessPoolExecutor(max_workers=1) as pool:
+        helper = Helper(pool)
+        begun = []
+        real = helper.begin
+        helper.begin = lambda fn, *a: begun.append(a[0]) or real(fn, *a)
+        both = replace(verifier, helper=helper).verify_polyline(tips, axes, curve, 2, 200)
+    assert len(begun) == 1 and isinstance(begun[0].__self__, PolyLine)
+    np.testing.assert_array_equal(both.fit_h, alone.fit_h)
+    np.testing.assert_array_equal(both.x, alone.x)
+    _same(both.checks, alone.checks)

@@ -10,7 +10,8 @@ holds none of the scenes' memory) and does two things for the pass:
 - until then, the second half of each large batch of exact pose checks and of surface
   points' intrusion tests (:meth:`split`): both are numpy only and need no FCL object, so
   the worker gets the :class:`~camkit.verify.interference.InterferenceChecker` and the
-  :class:`~camkit.verify.scene.SurfaceSamples` once and the pose matrices of each batch.
+  :class:`~camkit.verify.scene.SurfaceSamples` once and the pose matrices of each batch;
+  and a GOTO path's fitness, beside that path's pose checks (:meth:`begin`).
 
 Results do not depend on the split: each pose's figures are computed from that pose
 alone (per-point seeds and Newton iterations, blocks of whole poses; a k-d tree ball and
@@ -105,6 +106,22 @@ class Helper:
         except Exception:  # noqa: BLE001 - the worker failed (or lost the object): here
             self._tokens.pop(id(obj), None)  # sent again with the next task
             return near, call(**rest, **fixed)  # raises again if the input is at fault
+
+    def begin(self, fn, *args):
+        """``fn(*args)`` in the worker when it is idle, else here at once: a callable that
+        returns the result (here, should the worker fail). ``fn`` and ``args`` must
+        pickle."""
+        if not self.idle():
+            result = fn(*args)
+            return lambda: result
+        future = self.submit(fn, *args)
+
+        def result():
+            try:
+                return future.result()
+            except Exception:  # noqa: BLE001 - the worker failed: here (or the same error)
+                return fn(*args)
+        return result
 
     def _token(self, obj) -> tuple[int, bool]:
         """The worker's name for ``obj`` and whether it is sent for the first time. The

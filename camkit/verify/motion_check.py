@@ -29,8 +29,8 @@ from camkit.verify.interference import PoseChecks
 if TYPE_CHECKING:  # the verifier calls these functions with itself
     from camkit.verify.verifier import Verifier
 
-__all__ = ["Limits", "MotionCheck", "verify_motion", "verify_polyline", "verify_path", "check_poses",
-           "confirm", "sample_parameters", "REFINE_DEPTH", "FIT_SPACING"]
+__all__ = ["Limits", "MotionCheck", "PolyLine", "verify_motion", "verify_polyline", "verify_path",
+           "check_poses", "confirm", "sample_parameters", "REFINE_DEPTH", "FIT_SPACING"]
 
 #: Bisections of an interval that FCL flags but whose end samples pass.
 REFINE_DEPTH = 2
@@ -320,12 +320,29 @@ def verify_polyline(verifier: Verifier, tips, axes, curve, limits: Limits,
     MotionCheck
         ``x`` is the poly-line parameter (GOTO index plus fraction).
     """
-    def tip_axis_at(si):
-        k = np.clip(np.floor(si).astype(int), 0, len(tips) - 2)
-        return interpolate_tip_axis(tips[k], axes[k], tips[k + 1], axes[k + 1], si - k)
+    path = PolyLine(np.asarray(tips, dtype=float), np.asarray(axes, dtype=float))
+    return verify_path(verifier, path.matrices, tips, curve, limits, samples_per_move,
+                       fitness_samples, rim_grow, path.tip_axis)
 
-    return verify_path(verifier, lambda si: pose_matrices(*tip_axis_at(si)), tips, curve, limits,
-                       samples_per_move, fitness_samples, rim_grow, tip_axis_at)
+
+@dataclass(frozen=True, eq=False)
+class PolyLine:
+    """A machine's poly-line path: GOTO tips and unit axes ``(m, 3)``, the tip lerp and
+    axis slerp between them; path parameter ``s``: GOTO index plus fraction. A value
+    (picklable: its fitness may be measured in the helper process)."""
+
+    tips: np.ndarray
+    axes: np.ndarray
+
+    def tip_axis(self, si):
+        """Tips and unit axes at path parameters ``si (k,)``: ``((k, 3), (k, 3))``."""
+        k = np.clip(np.floor(si).astype(int), 0, len(self.tips) - 2)
+        return interpolate_tip_axis(self.tips[k], self.axes[k], self.tips[k + 1],
+                                    self.axes[k + 1], si - k)
+
+    def matrices(self, si):
+        """Cutter-to-workpiece matrices at ``si``: ``(k, 4, 4)``."""
+        return pose_matrices(*self.tip_axis(si))
 
 
 def verify_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, samples_per_move,
@@ -356,6 +373,9 @@ def verify_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, sample
     tip_axis_at : callable, optional
         ``(k,) -> ((k, 3), (k, 3))``: the tips and unit axes of ``pose_at`` (all the
         fitness needs, cheaper than whole matrices); default: read from ``pose_at``.
+        Given, it must pickle (a method of a value such as :class:`PolyLine`): the
+        fitness is then measured in the verifier's helper process, when it is idle,
+        beside the pose checks (:meth:`Verifier.begin`).
 
     Returns
     -------
@@ -364,7 +384,6 @@ def verify_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, sample
     """
     radius = verifier.cutter.radius
     s = sample_parameters(np.arange(len(tips), dtype=float), samples_per_move)
-    x, checks, flags = check_poses(verifier, pose_at, s, limits)
     w = np.linspace(*curve.domain, fitness_samples + 1)
     pts, _, _, normals = curve.derivatives(w, order=1)
     # fitness samples no farther apart than a twentieth of the radius, so that every design point
@@ -372,12 +391,15 @@ def verify_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, sample
     steps = np.linalg.norm(np.diff(tips, axis=0), axis=1)
     per_move = np.maximum(1, np.ceil(steps / (FIT_SPACING * radius)).astype(int))
     dense = np.concatenate([k + np.arange(n) / n for k, n in enumerate(per_move)] + [[len(tips) - 1.0]])
-    if tip_axis_at is None:
+    here = tip_axis_at is None  # a closure over pose_at does not pickle: measured here
+    if here:
         def tip_axis_at(si):
             m = pose_at(si)
             return m[..., :3, 3], m[..., :3, 2]
-    h = sampled_deviation(tip_axis_at, dense, radius + rim_grow, pts, normals)
-    return MotionCheck(x, checks, w, h, np.full(len(w), np.nan), flags, limits)
+    fitness = verifier.begin(sampled_deviation, tip_axis_at, dense, radius + rim_grow, pts,
+                             normals, here=here)
+    x, checks, flags = check_poses(verifier, pose_at, s, limits)
+    return MotionCheck(x, checks, w, fitness(), np.full(len(w), np.nan), flags, limits)
 
 
 def confirm(verifier: Verifier, motion, curve, check: MotionCheck, x) -> MotionCheck:

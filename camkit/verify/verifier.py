@@ -145,6 +145,15 @@ class Verifier:
         near, far = self.helper.split(self.checker, "check", {"matrices": m, "side_mask": mask})
         return near if far is None else PoseChecks.concatenate([near, far])
 
+    def begin(self, fn, *args, here: bool = False):
+        """``fn(*args)`` in the :attr:`helper` process when it is idle, beside what this
+        process does next (else here, at once, as with ``here``): a callable that returns
+        the result. For numpy-only work whose inputs pickle (a poly-line's fitness)."""
+        if self.helper is None or here:
+            result = fn(*args)
+            return lambda: result
+        return self.helper.begin(fn, *args)
+
     def intrusion(self, matrices, shank) -> PoseChecks:
         """How deep the scene's surface points lie inside the cutter at poses
         ``(n, 4, 4)`` (the whole tool where ``shank (n,)``, else its bottom slab;
