@@ -582,8 +582,10 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
     tips, axes = res.motion.tip_axis(x)
     axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
     apt_limits = Limits(deviation=op.pass_tolerance, gouge=op.gouge_tolerance)
+    # the checks' frames turned as the motion's (x to the CC point), where FCL tests first
+    spins = res.motion.matrices(x)[:, :3, 0]
     apt_check = band.verify_polyline(tips, axes, curve, APT_CHECK_SAMPLES,
-                                     len(res.check.fit_w) - 1, apt_limits, ctx.apt_tol)
+                                     len(res.check.fit_w) - 1, apt_limits, ctx.apt_tol, spins)
     if not apt_check.ok:
         missed = int(np.count_nonzero(~np.isfinite(apt_check.fit_h)))
         unreached = f", {missed} design points not reached by the bottom face" if missed else ""

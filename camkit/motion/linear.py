@@ -153,12 +153,28 @@ def _frame_of_unit(z):
     return x, np.cross(z, x)
 
 
-def pose_matrices(tips, axes):
-    """Cutter-to-workpiece matrices ``(n, 4, 4)`` of poses given by tip and axis only,
-    in the frame of :func:`axis_frames`."""
+#: A spin direction whose part across the axis is shorter than this is not used (the
+#: frame of :func:`axis_frames` instead).
+MIN_SPIN_NORM = 1e-6
+
+
+def pose_matrices(tips, axes, spins=None):
+    """Cutter-to-workpiece matrices ``(n, 4, 4)`` of poses given by tip and axis only.
+
+    The cutter is symmetric about its axis, so the frame's turn about it is free: its
+    ``x`` is the part of ``spins (n, 3)`` across the axis, normalised, where given (and
+    not within ``MIN_SPIN_NORM`` of the axis), else the frame of :func:`axis_frames`.
+    """
     tips = np.asarray(tips, dtype=float)
     z = _unit(np.asarray(axes, dtype=float))
     x, y = _frame_of_unit(z)
+    if spins is not None:
+        d = np.asarray(spins, dtype=float)
+        d = d - np.sum(d * z, axis=-1, keepdims=True) * z
+        norm = np.linalg.norm(d, axis=-1, keepdims=True)
+        ok = norm > MIN_SPIN_NORM
+        x = np.where(ok, d / np.where(ok, norm, 1.0), x)
+        y = np.cross(z, x)
     m = np.zeros(tips.shape[:-1] + (4, 4))
     m[..., :3, 0], m[..., :3, 1], m[..., :3, 2], m[..., :3, 3] = x, y, z, tips
     m[..., 3, 3] = 1.0

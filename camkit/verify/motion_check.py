@@ -298,7 +298,7 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
 
 
 def verify_polyline(verifier: Verifier, tips, axes, curve, limits: Limits,
-                    samples_per_move, fitness_samples, rim_grow=0.0):
+                    samples_per_move, fitness_samples, rim_grow=0.0, spins=None):
     """Check a machine's poly-line path (GOTOs, tip lerp and axis slerp between them).
 
     Parameters
@@ -314,13 +314,18 @@ def verify_polyline(verifier: Verifier, tips, axes, curve, limits: Limits,
         Fitness samples along the whole pass curve.
     rim_grow : float
         As :func:`verify_path`.
+    spins : (m, 3) ndarray, optional
+        Where the cutter frame's ``x`` points at the GOTOs (:class:`PolyLine`): best the
+        direction of the CC point (the motion's own frames), where the swept bottom's
+        front pieces lie and are tested first.
 
     Returns
     -------
     MotionCheck
         ``x`` is the poly-line parameter (GOTO index plus fraction).
     """
-    path = PolyLine(np.asarray(tips, dtype=float), np.asarray(axes, dtype=float))
+    path = PolyLine(np.asarray(tips, dtype=float), np.asarray(axes, dtype=float),
+                    None if spins is None else np.asarray(spins, dtype=float))
     return verify_path(verifier, path.matrices, tips, curve, limits, samples_per_move,
                        fitness_samples, rim_grow, path.tip_axis)
 
@@ -329,10 +334,17 @@ def verify_polyline(verifier: Verifier, tips, axes, curve, limits: Limits,
 class PolyLine:
     """A machine's poly-line path: GOTO tips and unit axes ``(m, 3)``, the tip lerp and
     axis slerp between them; path parameter ``s``: GOTO index plus fraction. A value
-    (picklable: its fitness may be measured in the helper process)."""
+    (picklable: its fitness may be measured in the helper process).
+
+    ``spins (m, 3)``, optional: where the cutter frame's ``x`` points at the GOTOs, lerped
+    between them (:func:`~camkit.motion.linear.pose_matrices`). The cutter is symmetric
+    about its axis, so this changes no pose, only where on the rim the checks' samples
+    and pieces fall; default the frame of :func:`~camkit.motion.linear.axis_frames`.
+    """
 
     tips: np.ndarray
     axes: np.ndarray
+    spins: np.ndarray | None = None
 
     def tip_axis(self, si):
         """Tips and unit axes at path parameters ``si (k,)``: ``((k, 3), (k, 3))``."""
@@ -342,7 +354,12 @@ class PolyLine:
 
     def matrices(self, si):
         """Cutter-to-workpiece matrices at ``si``: ``(k, 4, 4)``."""
-        return pose_matrices(*self.tip_axis(si))
+        if self.spins is None:
+            return pose_matrices(*self.tip_axis(si))
+        k = np.clip(np.floor(si).astype(int), 0, len(self.tips) - 2)
+        t = (si - k)[:, None]
+        spins = (1.0 - t) * self.spins[k] + t * self.spins[k + 1]
+        return pose_matrices(*self.tip_axis(si), spins)
 
 
 def verify_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, samples_per_move,

@@ -243,10 +243,11 @@ class Verifier:
 
     def verify_polyline(self, tips, axes, curve: PassCurve, samples_per_move: int,
                         fitness_samples: int, limits: Limits | None = None,
-                        rim_grow: float = 0.0) -> MotionCheck:
-        """Check a machine's GOTO path (:func:`camkit.verify.motion_check.verify_polyline`)."""
+                        rim_grow: float = 0.0, spins=None) -> MotionCheck:
+        """Check a machine's GOTO path (:func:`camkit.verify.motion_check.verify_polyline`;
+        ``spins``: where the cutter frame's ``x`` points at the GOTOs)."""
         return mc.verify_polyline(self, tips, axes, curve, limits or self.limits,
-                                  samples_per_move, fitness_samples, rim_grow)
+                                  samples_per_move, fitness_samples, rim_grow, spins)
 
     def verify_path(self, pose_at, tips, curve: PassCurve, samples_per_move: int,
                     fitness_samples: int, limits: Limits | None = None,
