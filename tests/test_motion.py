@@ -185,3 +185,23 @@ def test_translated_motion_is_the_straight_move_at_a_constant_axis():
     _, axes = m.tip_axis(t)
     assert np.allclose(axes, axes[0], atol=1e-15)
     assert np.allclose(np.linalg.norm(m.dual_quaternions(t)[:, :4], axis=1), 1.0, atol=1e-15)
+
+
+def test_the_default_pose_frame_turns_continuously_with_the_axis():
+    """``pose_matrices`` without spins: rigid frames whose x turns as little as the axis
+    does along a path circling the vertical (where the least parallel world axis, the
+    old rule, switches and its x jumped by 90 deg), pointing up or down (helper-26)."""
+    from camkit.motion.linear import pose_matrices
+
+    t = np.linspace(0.0, 2.0 * np.pi, 2001)
+    for up in (1.0, -1.0):
+        z = np.stack([0.1 * np.cos(t), 0.1 * np.sin(t), np.full_like(t, up)], axis=1)
+        m = pose_matrices(np.zeros_like(z), z)
+        r = m[:, :3, :3]
+        np.testing.assert_allclose(np.einsum("kji,kjl->kil", r, r), np.broadcast_to(np.eye(3), r.shape),
+                                   atol=1e-14)
+        np.testing.assert_allclose(np.linalg.det(r), 1.0, atol=1e-14)
+        x = r[:, :, 0]
+        step = np.degrees(np.arccos(np.clip(np.sum(x[1:] * x[:-1], axis=1), -1.0, 1.0)))
+        axis_step = np.degrees(np.arccos(np.clip(np.sum(r[1:, :, 2] * r[:-1, :, 2], axis=1), -1, 1)))
+        assert step.max() <= 2.0 * axis_step.max() + 1e-9

@@ -158,16 +158,34 @@ def _frame_of_unit(z):
 MIN_SPIN_NORM = 1e-6
 
 
+def _transported_frame(z):
+    """A frame ``(x, y)`` for unit axes ``z (..., 3)`` that turns continuously with them
+    away from the equator ``z_z = 0``: world ``X`` carried by the smallest rotation from
+    the pole ``+Z`` (``z_z >= 0``) or ``-Z`` to ``z``. (The rule of :func:`axis_frames`
+    jumps by 90 deg wherever the least parallel world axis changes, which happens near
+    a vertical axis; pose checks that pair the cutter's stretches at two poses need the
+    frame not to jump between them.)"""
+    pole = np.where(z[..., 2:3] >= 0.0, 1.0, -1.0)
+    c = pole[..., 0] * z[..., 2]                       # cos of the turn from the pole, >= 0
+    # R X for R the smallest rotation from p = (0, 0, pole) to z (Rodrigues with
+    # k = p x z = pole (-z_y, z_x, 0)): X c + k x X + k (k . X) / (1 + c)
+    kx, ky = -pole[..., 0] * z[..., 1], pole[..., 0] * z[..., 0]
+    x = np.stack([c + kx * kx / (1.0 + c), kx * ky / (1.0 + c), -ky], axis=-1)
+    x = _unit(x - np.sum(x * z, axis=-1, keepdims=True) * z)  # rounding: exactly across z
+    return x, np.cross(z, x)
+
+
 def pose_matrices(tips, axes, spins=None):
     """Cutter-to-workpiece matrices ``(n, 4, 4)`` of poses given by tip and axis only.
 
     The cutter is symmetric about its axis, so the frame's turn about it is free: its
     ``x`` is the part of ``spins (n, 3)`` across the axis, normalised, where given (and
-    not within ``MIN_SPIN_NORM`` of the axis), else the frame of :func:`axis_frames`.
+    not within ``MIN_SPIN_NORM`` of the axis), else that of :func:`_transported_frame`,
+    which turns continuously with the axis (except across the equator ``z_z = 0``).
     """
     tips = np.asarray(tips, dtype=float)
     z = _unit(np.asarray(axes, dtype=float))
-    x, y = _frame_of_unit(z)
+    x, y = _transported_frame(z)
     if spins is not None:
         d = np.asarray(spins, dtype=float)
         d = d - np.sum(d * z, axis=-1, keepdims=True) * z
