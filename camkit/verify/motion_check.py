@@ -339,7 +339,8 @@ class PolyLine:
     ``spins (m, 3)``, optional: where the cutter frame's ``x`` points at the GOTOs, lerped
     between them (:func:`~camkit.motion.linear.pose_matrices`). The cutter is symmetric
     about its axis, so this changes no pose, only where on the rim the checks' samples
-    and pieces fall; default the frame of :func:`~camkit.motion.linear.axis_frames`.
+    and pieces fall; default the frame of :func:`~camkit.motion.linear.pose_matrices`,
+    which turns continuously with the axis.
     """
 
     tips: np.ndarray
