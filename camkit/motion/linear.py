@@ -154,7 +154,7 @@ def _frame_of_unit(z):
 
 
 #: A spin direction whose part across the axis is shorter than this is not used (the
-#: frame of :func:`axis_frames` instead).
+#: frame of :func:`_transported_frame` instead).
 MIN_SPIN_NORM = 1e-6
 
 

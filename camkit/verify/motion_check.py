@@ -347,19 +347,23 @@ class PolyLine:
     axes: np.ndarray
     spins: np.ndarray | None = None
 
+    def _move(self, si):
+        """The GOTO each parameter's move starts at and the fraction of it: ``(k,), (k,)``."""
+        k = np.clip(np.floor(si).astype(int), 0, len(self.tips) - 2)
+        return k, si - k
+
     def tip_axis(self, si):
         """Tips and unit axes at path parameters ``si (k,)``: ``((k, 3), (k, 3))``."""
-        k = np.clip(np.floor(si).astype(int), 0, len(self.tips) - 2)
+        k, t = self._move(si)
         return interpolate_tip_axis(self.tips[k], self.axes[k], self.tips[k + 1],
-                                    self.axes[k + 1], si - k)
+                                    self.axes[k + 1], t)
 
     def matrices(self, si):
         """Cutter-to-workpiece matrices at ``si``: ``(k, 4, 4)``."""
         if self.spins is None:
             return pose_matrices(*self.tip_axis(si))
-        k = np.clip(np.floor(si).astype(int), 0, len(self.tips) - 2)
-        t = (si - k)[:, None]
-        spins = (1.0 - t) * self.spins[k] + t * self.spins[k + 1]
+        k, t = self._move(si)
+        spins = (1.0 - t[:, None]) * self.spins[k] + t[:, None] * self.spins[k + 1]
         return pose_matrices(*self.tip_axis(si), spins)
 
 

@@ -590,8 +590,7 @@ class CollisionScene:
         contact the 16-gon flags nearly every segment (its corners dip below the disc),
         so after the first ``COARSE_PROBE`` segments of a call it is skipped when it
         flagged at least ``COARSE_SKIP_FRACTION`` of them: the pieces then decide alone.
-        That gives the
-        same answers up to FCL's own tolerance, and can only add flags: where a piece's
+        That gives the same answers up to FCL's own tolerance, and can only add flags: where a piece's
         hull comes within about 1e-7 of the mesh, GJK may find it touching while the
         16-gon's hull around it is reported clear (seen with near-flat discs on a plane;
         none in the speed cases' 8000 segments). The same tolerance holds for the two

@@ -82,7 +82,9 @@ class Verifier:
     helper : Helper or None
         A second process for a one-pass run (:mod:`camkit.verify.helper`): it computes
         the certificate beside the work that follows (:meth:`certify_in`) and, while
-        idle, half of each large batch of exact checks (:meth:`exact`). None: all here.
+        idle, half of each large batch of exact checks and intrusion tests
+        (:meth:`exact`, :meth:`intrusion`) and a GOTO path's fitness (:meth:`begin`).
+        None: all here.
     """
 
     surface: Surface
