@@ -17,6 +17,10 @@ one) and the CLs of the result. ``--baseline DIR`` is a checkout of an older cam
 installed in its own environment (``DIR/.venv/bin/python``, or give ``--baseline-python``);
 then every case runs alternately in both, ``--repeats`` times each, and the table shows
 the median of each and their ratio.
+
+Both trees' ``camkit`` packages are byte-compiled first (``python -m compileall``), as
+``pip install`` does: a run reading source it must compile (an editable install under
+``PYTHONDONTWRITEBYTECODE``) pays 0.3-0.5 s that no installed camkit pays.
 """
 from __future__ import annotations
 
@@ -90,6 +94,12 @@ def run_measured(python, cfg, cwd):
     return res, wall, res["self_rss_mb"] + res["helper_rss_mb"]
 
 
+def byte_compile(python, root):
+    """Compile ``root/camkit`` for ``python`` (where it imports from the tree; harmless else)."""
+    if (root / "camkit").is_dir():
+        subprocess.run([python, "-m", "compileall", "-q", str(root / "camkit")], check=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
@@ -103,6 +113,8 @@ def main(argv=None):
         base = args.baseline.resolve() if args.baseline else ROOT
         py = args.baseline_python or str(base / ".venv" / "bin" / "python")
         envs.append(("baseline", py, base))
+    for _, py, root in envs:
+        byte_compile(py, root)
     raw = {}
     for name in args.cases.split(","):
         for rep in range(args.repeats):
