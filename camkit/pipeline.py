@@ -573,19 +573,37 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
     op = ctx.config.operation
     t = time.perf_counter()
     band = ctx.verifier.for_pass(curve)
-    certify = None if band.helper is None else band.certify_in
+    apt_limits = Limits(deviation=op.pass_tolerance, gouge=op.gouge_tolerance)
+
+    def goto_path(motion, check):
+        """The motion's GOTOs and their path's checks (an offer: with a helper, begun there
+        once it is idle, beside the motion's confirmation; else done when due)."""
+        x = machine_samples(motion, band.cutter.radius, ctx.apt_tol)
+        tips, axes = motion.tip_axis(x)
+        axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
+        # the checks' frames turned as the motion's (x to the CC point), where FCL tests first
+        spins = motion.matrices(x)[:, :3, 0]
+        return motion, x, tips, axes, band.offer(
+            "verify_polyline", tips, axes, curve, APT_CHECK_SAMPLES, len(check.fit_w) - 1,
+            apt_limits, ctx.apt_tol, spins)
+
+    early = []  # the GOTO path of the last motion whose samples passed
+
+    def ahead(motion, check):
+        for *_, offer in early:
+            offer.cancel()
+        early[:] = [goto_path(motion, check)]
+    helped = band.helper is not None
     res = plan_pass(curve, band, ctx.settings, ctx.interpolation,
-                    progress=(lambda m: _say(progress, m)) if progress else None, certify=certify)
+                    progress=(lambda m: _say(progress, m)) if progress else None,
+                    certify=band.certify_in if helped else None, ahead=ahead if helped else None)
     times["plan"] += time.perf_counter() - t
     t = time.perf_counter()
-    x = machine_samples(res.motion, band.cutter.radius, ctx.apt_tol)
-    tips, axes = res.motion.tip_axis(x)
-    axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
-    apt_limits = Limits(deviation=op.pass_tolerance, gouge=op.gouge_tolerance)
-    # the checks' frames turned as the motion's (x to the CC point), where FCL tests first
-    spins = res.motion.matrices(x)[:, :3, 0]
-    apt_check = band.verify_polyline(tips, axes, curve, APT_CHECK_SAMPLES,
-                                     len(res.check.fit_w) - 1, apt_limits, ctx.apt_tol, spins)
+    if not (early and early[0][0] is res.motion):
+        early[:] = [goto_path(res.motion, res.check)]
+    _, x, tips, axes, offer = early[0]
+    ends = _pass_ends(ctx, res, tips, axes)  # meanwhile the helper may check the GOTO path
+    apt_check = offer.result()
     if not apt_check.ok:
         missed = int(np.count_nonzero(~np.isfinite(apt_check.fit_h)))
         unreached = f", {missed} design points not reached by the bottom face" if missed else ""
@@ -600,7 +618,6 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
         mp = machine_pass(ctx.config.machine, ctx.config.output.gcode, res.motion, x, band, curve,
                           ctx.apt_tol, apt_limits, APT_CHECK_SAMPLES, len(res.check.fit_w) - 1,
                           label=f"pass {curve.label}")
-    ends = _pass_ends(ctx, res, tips, axes)
     if isinstance(res.certificate, Future):  # computed by the helper meanwhile
         res = replace(res, certificate=res.certificate.result())
         _say(progress, f"pass {curve.label}: " + certificate_line(res.certificate))

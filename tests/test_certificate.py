@@ -323,6 +323,37 @@ def test_a_helper_process_computes_the_same_certificate(tmp_path):
     np.testing.assert_array_equal(out[0][1], out[1][1])
 
 
+def test_the_goto_path_checked_by_the_helper_gives_the_same_run(tmp_path, monkeypatch):
+    """The GOTO path's checks, offered to the helper once the motion's samples pass and
+    taken by it when the certificate is done (here always: the result waits for that),
+    give the same figures and outputs as in this process."""
+    import time
+
+    from camkit.verify import helper as hmod
+
+    taken = []
+    real = hmod.Offer.result
+
+    def result(self):
+        deadline = time.monotonic() + 60
+        while self._future is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        taken.append(self._future is not None)
+        return real(self)
+
+    out = []
+    for workers in (1, 2):
+        cfg = _saddle_config(tmp_path, "sampled")
+        cfg["operation"]["workers"] = workers
+        if workers == 2:
+            monkeypatch.setattr(hmod.Offer, "result", result)
+        res = camkit.run(cfg, write=False)
+        passes = json.loads(json.dumps(res.summary["passes"]))
+        passes[0]["certificate"].pop("seconds")
+        out.append(passes)
+    assert taken == [True] and out[0] == out[1]
+
+
 @pytest.mark.parametrize("verification", ["sampled", "certified"])
 def test_verification_key_decides_the_loop(tmp_path, monkeypatch, verification):
     """A certificate that fails where the samples pass: ``certified`` refines there (a

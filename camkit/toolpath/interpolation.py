@@ -37,8 +37,9 @@ class Interpolation(Protocol):
 
     def verify(self, path, curve: PassCurve, cls: PassCLs, verifier: Verifier,
                samples_per_segment: int, ahead: Callable | None = None) -> MotionCheck:
-        """Check the whole path; ``ahead(path)`` is called once the path's checks at its
-        samples pass, before the costlier ones that follow (work that may start early)."""
+        """Check the whole path; ``ahead(path, check)`` is called once the path's checks
+        at its samples pass (``check``: theirs), before the costlier ones that follow
+        (work that may start early)."""
 
     def contacts(self, path, x, cls: PassCLs, radius: float):
         """CC-curve points of the poses at path parameters ``x`` and a running-parameter
@@ -70,8 +71,9 @@ class RationalInterpolation:
 
     def verify(self, path: RationalMotion, curve: PassCurve, cls: PassCLs, verifier: Verifier,
                samples_per_segment: int, ahead: Callable | None = None) -> MotionCheck:
-        """The motion's checks (:meth:`Verifier.verify_motion`, which calls ``ahead(path)``
-        once its samples pass: a certificate begun beside the checks between them) and,
+        """The motion's checks (:meth:`Verifier.verify_motion`, which calls ``ahead(path,
+        check)`` once its samples pass: a certificate and the GOTO path's checks begun
+        beside the checks between them) and,
         where they pass, the confirmation at the GOTO samples (:meth:`Verifier.confirm`)."""
         check = verifier.verify_motion(path, curve, cls.w, samples_per_segment, ahead=ahead)
         if check.ok and self.confirm_tolerance > 0:

@@ -225,7 +225,8 @@ def _blocked(curve: PassCurve, w_bad, verifier: Verifier, accept, rules: Orienta
 def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
               interpolation: Interpolation | None = None,
               progress: Callable[[str], None] | None = None,
-              certify: Callable | None = None) -> PassResult:
+              certify: Callable | None = None,
+              ahead: Callable | None = None) -> PassResult:
     """Plan, verify and modify one pass.
 
     Parameters
@@ -247,6 +248,12 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         the caller to resolve; it is then called as soon as the motion's checks at its
         samples pass, before those between them and the confirmation at its GOTO samples,
         and its result ignored if they fail.
+    ahead : callable, optional
+        ``ahead(motion, check)`` as soon as a motion's checks at its samples pass
+        (``check``: theirs), before those between them and its confirmation: work on the
+        motion that may begin beside them (the pipeline offers the checks of its GOTO
+        path to the helper process). Most motions it is called with are the result;
+        one that fails later is followed by another call.
 
     Returns
     -------
@@ -281,8 +288,14 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         cls = cls.aligned()
         path = interpolation.build(cls, radius)
         begun = []  # a deferred certificate starts once the samples pass (the rest rarely fails)
+
+        def early(p, c, b=begun):
+            if deferred:
+                b.append(certify(p))
+            if ahead is not None:
+                ahead(p, c)
         check = interpolation.verify(path, curve, cls, verifier, settings.samples_per_segment,
-                                     ahead=(lambda p, b=begun: b.append(certify(p))) if deferred else None)
+                                     ahead=early if deferred or ahead is not None else None)
         pf, ff = check.pose_fails, check.fit_fails
         rounds.append(Round(len(cls), check.max_gouge, check.max_deviation, check.collisions,
                             int(pf.sum()), int(ff.sum()), check.hull_flags))

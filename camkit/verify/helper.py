@@ -11,7 +11,10 @@ holds none of the scenes' memory) and does two things for the pass:
   points' intrusion tests (:meth:`split`): both are numpy only and need no FCL object, so
   the worker gets the :class:`~camkit.verify.interference.InterferenceChecker` and the
   :class:`~camkit.verify.scene.SurfaceSamples` once and the pose matrices of each batch;
-  and a GOTO path's fitness, beside that path's pose checks (:meth:`begin`).
+  and a GOTO path's fitness, beside that path's pose checks (:meth:`begin`);
+- work offered to whichever process is free first (:meth:`offer`): the checks of a GOTO
+  path, offered while the motion it samples is still being confirmed, are taken by the
+  worker as soon as the certificate leaves it idle, else done here when they are due.
 
 Results do not depend on the split: each pose's figures are computed from that pose
 alone (per-point seeds and Newton iterations, blocks of whole poses; a k-d tree ball and
@@ -23,9 +26,10 @@ which batches were split (a matter of timing) changes no figure of a run.
 from __future__ import annotations
 
 import itertools
-from concurrent.futures import Executor, Future
+import threading
+from concurrent.futures import Executor, Future, wait
 
-__all__ = ["Helper", "SPLIT_MIN_POSES", "SPLIT_SHARE"]
+__all__ = ["Helper", "Offer", "SPLIT_MIN_POSES", "SPLIT_SHARE"]
 
 #: Batches of fewer poses are checked in this process (below it the worker's round trip,
 #: about 1 ms, is a large part of the saving).
@@ -57,17 +61,55 @@ class Helper:
         self._pending: list[Future] = []
         self._tokens: dict[int, tuple[int, object]] = {}
         self._count = itertools.count()
+        self._offers: list[Offer] = []
+        self._lock = threading.Lock()  # the offers' watcher thread shares the lists
 
     def submit(self, fn, *args) -> Future:
         """``executor.submit(fn, *args)``, remembered so that :meth:`idle` sees it."""
         future = self.executor.submit(fn, *args)
-        self._pending.append(future)
+        with self._lock:
+            self._pending.append(future)
         return future
 
     def idle(self) -> bool:
-        """Whether every task given to the worker has finished."""
-        self._pending = [f for f in self._pending if not f.done()]
-        return not self._pending
+        """Whether every task given to the worker has finished. When it has and work is
+        on offer (:meth:`offer`), the oldest offer is given to the worker now, so the
+        answer is False."""
+        with self._lock:
+            self._pending = [f for f in self._pending if not f.done()]
+            if self._pending or not self._offers:
+                return not self._pending
+            offer = self._offers.pop(0)
+            try:
+                offer._future = self.executor.submit(offer.fn, *offer.args)
+            except Exception:  # noqa: BLE001 - a broken pool: the offer is done here when due
+                return True
+            self._pending.append(offer._future)
+            return False
+
+    def offer(self, fn, *args) -> Offer:
+        """``fn(*args)`` for whichever process is free first: the worker, as soon as it is
+        idle (a watcher thread waits for that), or this one, when :meth:`Offer.result`
+        is called before the worker took it. ``fn`` and ``args`` must pickle; the result
+        is the same either way."""
+        offer = Offer(self, fn, args)
+        with self._lock:
+            self._offers.append(offer)
+        if self.idle():  # nothing to wait for, and nothing taken (an earlier offer failed)
+            return offer
+        threading.Thread(target=self._hand_over, daemon=True).start()
+        return offer
+
+    def _hand_over(self):
+        """Wait until the worker is idle, then give it the oldest offer (the watcher
+        thread of :meth:`offer`); done when no offer is left."""
+        while True:
+            with self._lock:
+                if not self._offers:
+                    return
+                pending = list(self._pending)
+            wait(pending)
+            self.idle()
 
     def split(self, obj, method: str, per_pose: dict, **fixed):
         """``getattr(obj, method)(**per_pose, **fixed)`` over a batch of poses, the worker
@@ -132,6 +174,37 @@ class Helper:
         token = next(self._count)
         self._tokens[id(obj)] = (token, obj)
         return token, True
+
+
+class Offer:
+    """Work offered by :meth:`Helper.offer`: taken by the worker, or done here when its
+    result is due first."""
+
+    def __init__(self, helper: Helper, fn, args):
+        self.helper, self.fn, self.args = helper, fn, args
+        self._future: Future | None = None
+
+    def result(self):
+        """The result: the worker's if it took the work (here again should it have
+        failed), else computed here now."""
+        if self._claim():
+            return self.fn(*self.args)
+        try:
+            return self._future.result()
+        except Exception:  # noqa: BLE001 - the worker failed: here (or the same error)
+            return self.fn(*self.args)
+
+    def cancel(self):
+        """Withdraw the offer if the worker has not taken it (else it runs on, its result
+        ignored)."""
+        self._claim()
+
+    def _claim(self) -> bool:
+        """Take the offer back from the helper: whether the worker had not taken it."""
+        with self.helper._lock:
+            if self in self.helper._offers:
+                self.helper._offers.remove(self)
+            return self._future is None
 
 
 def _call_part(token: int, obj, method: str, per_pose: dict, fixed: dict):

@@ -276,8 +276,9 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
     samples_per_segment : int
         Pose samples per motion segment and fitness samples per CL interval.
     ahead : callable, optional
-        ``ahead(motion)`` when the first stage passes, before the second (work that may
-        begin beside it: the certificate, which the between-samples stage rarely undoes).
+        ``ahead(motion, check)`` when the first stage passes, before the second, with the
+        first stage's check (work that may begin beside it: the certificate and the
+        GOTO path's checks, which the between-samples stage rarely undoes).
 
     Returns
     -------
@@ -292,7 +293,7 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
     if not check.ok:  # the planner adds CLs for these first; between samples once they pass
         return check
     if ahead is not None:
-        ahead(motion)
+        ahead(motion, check)
     x, checks, flags = check_poses(verifier, motion.matrices, x, limits, known=at_samples)
     return MotionCheck(x, checks, w, h, fx, flags, limits)
 

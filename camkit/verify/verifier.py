@@ -40,7 +40,7 @@ from camkit.verify.obstacles import Obstacles
 from camkit.verify.scene import CLEARANCE_MESH_FRACTION, CollisionScene
 
 __all__ = ["Verifier", "build_verifier", "pass_points", "Limits", "PASS_REACH",
-           "PASS_BAND_POINTS", "PASS_BAND_SPACING"]
+           "PASS_BAND_POINTS", "PASS_BAND_SPACING", "OFFER_MAX_FACES"]
 
 #: Reach of a pass's gouge mesh around its pass curve, in cutter radii: the bottom disc
 #: (radius 1) tilted by any admissible posture stays well inside it.
@@ -53,6 +53,12 @@ PASS_BAND_POINTS = 400
 PASS_BAND_SPACING = 0.25
 #: Refinements of :func:`pass_points` at most (each halves the too-long intervals).
 PASS_POINTS_MAX_HALVINGS = 30
+#: :meth:`Verifier.offer` gives work to the helper only with a scene of at most this many
+#: gouge-mesh faces: the helper builds its own BVHs of the copy (about 0.5 kB a face of
+#: the part the discs reach, besides the copy's arrays), which would otherwise add as much
+#: again as this process's scene to the run's memory (case C of bench/speed.py, 296k
+#: faces: the helper's peak 172 MB against 120 MB). A larger scene's work is done here.
+OFFER_MAX_FACES = 2**17
 #: :meth:`Verifier.clear_of_part` grows the cutter by this many times the clearance
 #: mesh's tolerance: twice covers the surface-to-mesh distance (chordal error plus the
 #: offset), the third is slack for the offset's interpolated normals.
@@ -156,6 +162,18 @@ class Verifier:
             return lambda: result
         return self.helper.begin(fn, *args)
 
+    def offer(self, method: str, *args):
+        """``getattr(self, method)(*args)`` for whichever process is free first
+        (:meth:`Helper.offer`): an object whose ``result()`` returns it (computed then,
+        here, without a :attr:`helper`). The worker gets this verifier without its
+        helper; its scene and obstacles build their own FCL objects there (the same
+        answers). For a whole check that may begin before it is due: a GOTO path's,
+        offered while the motion it samples is confirmed. With a gouge mesh of more than
+        ``OFFER_MAX_FACES`` faces it is done here (memory)."""
+        if self.helper is None or len(self.scene.gouge_faces) > OFFER_MAX_FACES:
+            return _Here(lambda: getattr(self, method)(*args))
+        return self.helper.offer(_call_method, replace(self, helper=None), method, args)
+
     def intrusion(self, matrices, shank) -> PoseChecks:
         """How deep the scene's surface points lie inside the cutter at poses
         ``(n, 4, 4)`` (the whole tool where ``shank (n,)``, else its bottom slab;
@@ -238,8 +256,8 @@ class Verifier:
                       samples_per_segment: int, limits: Limits | None = None,
                       ahead=None) -> MotionCheck:
         """Check a rational motion of one pass along its whole length
-        (:func:`camkit.verify.motion_check.verify_motion`; ``ahead(motion)`` once its
-        samples pass)."""
+        (:func:`camkit.verify.motion_check.verify_motion`; ``ahead(motion, check)`` once
+        its samples pass)."""
         return mc.verify_motion(self, motion, curve, w_knots, limits or self.limits,
                                 samples_per_segment, ahead)
 
@@ -289,6 +307,24 @@ class Verifier:
         midpoints); see :func:`camkit.verify.motion_check.confirm`."""
         x = machine_samples(motion, self.cutter.radius, tolerance)
         return mc.confirm(self, motion, curve, check, x)
+
+
+class _Here:
+    """Work done here when its result is due (:meth:`Verifier.offer` without a helper)."""
+
+    def __init__(self, work):
+        self.work = work
+
+    def result(self):
+        return self.work()
+
+    def cancel(self):
+        pass
+
+
+def _call_method(verifier: Verifier, method: str, args):
+    """``getattr(verifier, method)(*args)`` in the worker (:meth:`Verifier.offer`)."""
+    return getattr(verifier, method)(*args)
 
 
 def _certify(verifier: Verifier, motion, resolution):
