@@ -594,9 +594,15 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
             offer.cancel()
         early[:] = [goto_path(motion, check)]
     helped = band.helper is not None
-    res = plan_pass(curve, band, ctx.settings, ctx.interpolation,
-                    progress=(lambda m: _say(progress, m)) if progress else None,
-                    certify=band.certify_in if helped else None, ahead=ahead if helped else None)
+    try:
+        res = plan_pass(curve, band, ctx.settings, ctx.interpolation,
+                        progress=(lambda m: _say(progress, m)) if progress else None,
+                        certify=band.certify_in if helped else None,
+                        ahead=ahead if helped else None)
+    except BaseException:
+        for *_, offer in early:  # not for the worker to take now
+            offer.cancel()
+        raise
     times["plan"] += time.perf_counter() - t
     t = time.perf_counter()
     if not (early and early[0][0] is res.motion):

@@ -95,9 +95,11 @@ class Helper:
         offer = Offer(self, fn, args)
         with self._lock:
             self._offers.append(offer)
-        if self.idle():  # nothing to wait for, and nothing taken (an earlier offer failed)
-            return offer
-        threading.Thread(target=self._hand_over, daemon=True).start()
+        self.idle()  # taken now if the worker is idle
+        with self._lock:
+            waiting = offer in self._offers
+        if waiting:
+            threading.Thread(target=self._hand_over, daemon=True).start()
         return offer
 
     def _hand_over(self):
