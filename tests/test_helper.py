@@ -120,6 +120,29 @@ def test_a_failing_worker_leaves_the_batch_to_this_process(verifier):
     assert all(obj is verifier.checker for obj in Broken.sent) and len(Broken.sent) == 2
 
 
+def test_a_pool_that_refuses_work_leaves_everything_to_this_process(verifier):
+    """A broken pool raises at ``submit``: a split, a begun task and an offer are all
+    computed here, the same numbers, and nothing is left waiting."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    m = _poses(verifier, 2 * SPLIT_MIN_POSES, seed=8)
+    side = np.ones(len(m), bool)
+
+    class Refusing:
+        def submit(self, fn, *args):
+            raise BrokenProcessPool("gone")
+
+    helper = Helper(Refusing())
+    near, far = helper.split(verifier.checker, "check", {"matrices": m, "side_mask": side})
+    whole = verifier.checker.check(m, side_mask=side)
+    assert far is None
+    _same(near, whole)
+    _same(helper.begin(verifier.checker.check, m, side)(), whole)
+    offer = helper.offer(verifier.checker.check, m, side)
+    assert not helper._offers and offer._future is None
+    _same(offer.result(), whole)
+
+
 def test_a_polylines_fitness_in_the_worker_is_the_same(verifier):
     """``verify_polyline`` measures its fitness in the helper while it checks the poses
     (a PolyLine pickles): the same check as without a helper."""

@@ -143,7 +143,11 @@ class Helper:
         h = n - int(round(SPLIT_SHARE * n))
         token, first = self._token(obj)
         rest = {k: a[h:] for k, a in per_pose.items()}
-        far = self.submit(_call_part, token, obj if first else None, method, rest, fixed)
+        try:
+            far = self.submit(_call_part, token, obj if first else None, method, rest, fixed)
+        except Exception:  # noqa: BLE001 - a broken pool takes nothing: all here
+            self._tokens.pop(id(obj), None)
+            return call(**per_pose, **fixed), None
         near = call(**{k: a[:h] for k, a in per_pose.items()}, **fixed)
         try:
             return near, far.result()
@@ -158,7 +162,11 @@ class Helper:
         if not self.idle():
             result = fn(*args)
             return lambda: result
-        future = self.submit(fn, *args)
+        try:
+            future = self.submit(fn, *args)
+        except Exception:  # noqa: BLE001 - a broken pool takes nothing: here, at once
+            result = fn(*args)
+            return lambda: result
 
         def result():
             try:
