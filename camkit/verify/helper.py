@@ -11,7 +11,7 @@ holds none of the scenes' memory) and does two things for the pass:
   points' intrusion tests (:meth:`split`): both are numpy only and need no FCL object, so
   the worker gets the :class:`~camkit.verify.interference.InterferenceChecker` and the
   :class:`~camkit.verify.scene.SurfaceSamples` once and the pose matrices of each batch;
-  and a GOTO path's fitness, beside that path's pose checks (:meth:`begin`);
+  and a GOTO path's fitness, beside that path's pose checks (:meth:`begin`, an offer);
 - work offered to whichever process is free first (:meth:`offer`): the checks of a GOTO
   path, offered while the motion it samples is still being confirmed, are taken by the
   worker as soon as the certificate leaves it idle, else done here when they are due.
@@ -156,24 +156,10 @@ class Helper:
             return near, call(**rest, **fixed)  # raises again if the input is at fault
 
     def begin(self, fn, *args):
-        """``fn(*args)`` in the worker when it is idle, else here at once: a callable that
-        returns the result (here, should the worker fail). ``fn`` and ``args`` must
-        pickle."""
-        if not self.idle():
-            result = fn(*args)
-            return lambda: result
-        try:
-            future = self.submit(fn, *args)
-        except Exception:  # noqa: BLE001 - a broken pool takes nothing: here, at once
-            result = fn(*args)
-            return lambda: result
-
-        def result():
-            try:
-                return future.result()
-            except Exception:  # noqa: BLE001 - the worker failed: here (or the same error)
-                return fn(*args)
-        return result
+        """``fn(*args)`` offered (:meth:`offer`): taken by the worker as soon as it is idle
+        before the result is due, else done here then. A callable that returns the
+        result. ``fn`` and ``args`` must pickle."""
+        return self.offer(fn, *args).result
 
     def _token(self, obj) -> tuple[int, bool]:
         """The worker's name for ``obj`` and whether it is sent for the first time. The

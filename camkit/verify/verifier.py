@@ -154,9 +154,11 @@ class Verifier:
         return near if far is None else PoseChecks.concatenate([near, far])
 
     def begin(self, fn, *args, here: bool = False):
-        """``fn(*args)`` in the :attr:`helper` process when it is idle, beside what this
-        process does next (else here, at once, as with ``here``): a callable that returns
-        the result. For numpy-only work whose inputs pickle (a poly-line's fitness)."""
+        """``fn(*args)`` for the :attr:`helper` process to take as soon as it is idle,
+        beside what this process does next, else done here when the result is due
+        (:meth:`Helper.begin`; with ``here`` or no helper: here, at once): a callable that
+        returns the result. For numpy-only work whose inputs pickle (a poly-line's
+        fitness)."""
         if self.helper is None or here:
             result = fn(*args)
             return lambda: result
