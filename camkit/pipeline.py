@@ -593,6 +593,7 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
         for *_, offer in early:
             offer.cancel()
         early[:] = [goto_path(motion, check)]
+        return early[0][-1]
     helped = band.helper is not None
     try:
         res = plan_pass(curve, band, ctx.settings, ctx.interpolation,
@@ -606,6 +607,8 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
     times["plan"] += time.perf_counter() - t
     t = time.perf_counter()
     if not (early and early[0][0] is res.motion):
+        for *_, offer in early:
+            offer.cancel()
         early[:] = [goto_path(res.motion, res.check)]
     _, x, tips, axes, offer = early[0]
     ends = _pass_ends(ctx, res, tips, axes)  # meanwhile the helper may check the GOTO path
@@ -625,7 +628,11 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
                           ctx.apt_tol, apt_limits, APT_CHECK_SAMPLES, len(res.check.fit_w) - 1,
                           label=f"pass {curve.label}")
     if isinstance(res.certificate, Future):  # computed by the helper meanwhile
-        res = replace(res, certificate=res.certificate.result())
+        try:
+            cert = res.certificate.result()
+        except Exception:  # noqa: BLE001 - the worker failed: here (or the same error)
+            cert = replace(band, helper=None).certify(res.motion)
+        res = replace(res, certificate=cert)
         _say(progress, f"pass {curve.label}: " + certificate_line(res.certificate))
     times["post"] += time.perf_counter() - t
     members = ((ctx.surface.name,) if not isinstance(ctx.patch, tuple) else
@@ -716,11 +723,14 @@ def plan(config: PipelineConfig, progress: bool = False, executor=None) -> Plan:
         # one pass in this process: a second core computes its certificate meanwhile; the
         # helper starts before the scenes are built, so that it holds none of their memory
         with ProcessPoolExecutor(max_workers=1, **worker_pool_options()) as pool:
-            pool.submit(int).result()
-            helper = Helper(pool)
-            ctxs = [run_context(config, progress, stages, patch=n) for n in patches]
-            ctxs = [replace(c, verifier=replace(c.verifier, helper=helper)) for c in ctxs]
-            return _plan_with(ctxs, None, progress, stages)
+            helper = Helper(pool, pool.submit(os.getpid).result())
+            try:
+                ctxs = [run_context(config, progress, stages, patch=n) for n in patches]
+                ctxs = [replace(c, verifier=replace(c.verifier, helper=helper)) for c in ctxs]
+                return _plan_with(ctxs, None, progress, stages)
+            except BaseException:
+                helper.abandon()  # not waiting for certificates the failed run cannot use
+                raise
     ctxs = [run_context(config, progress, stages, patch=n) for n in patches]
     if executor is None and workers > 1:
         # forked workers start with the contexts (no scene rebuilt)

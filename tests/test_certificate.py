@@ -354,6 +354,84 @@ def test_the_goto_path_checked_by_the_helper_gives_the_same_run(tmp_path, monkey
     assert taken == [True] and out[0] == out[1]
 
 
+def test_a_motion_that_fails_its_confirmation_withdraws_its_goto_offer(tmp_path, monkeypatch):
+    """The first motion whose samples pass fails its confirmation (forced): the GOTO
+    check offered for it is withdrawn (the worker never takes it, or its result is
+    ignored), and the run ends as in this process."""
+    from dataclasses import replace
+
+    from camkit.verify import helper as hmod
+    from camkit.verify import verifier as vmod
+
+    real_confirm = vmod.Verifier.confirm
+    state = {"failed": 0}
+
+    def confirm(self, motion, curve, check, tol):
+        out = real_confirm(self, motion, curve, check, tol)
+        if state["failed"] == 0:  # once: a gouge at one pose
+            state["failed"] = 1
+            g = out.checks.gouge.copy()
+            g[len(g) // 2] = 1.0
+            out = replace(out, checks=replace(out.checks, gouge=g))
+        return out
+
+    monkeypatch.setattr(vmod.Verifier, "confirm", confirm)
+    offers, helpers = [], []
+    real_offer, real_init = hmod.Helper.offer, hmod.Helper.__init__
+
+    listed = []  # at each new GOTO offer: the earlier ones still on offer
+
+    def offer(self, fn, *args, here=None):
+        if fn is vmod._call_method:
+            listed.append([o for o in offers if o in self._offers])
+        o = real_offer(self, fn, *args, here=here)
+        if fn is vmod._call_method:
+            offers.append(o)
+        return o
+
+    def init(self, *a, **k):
+        real_init(self, *a, **k)
+        helpers.append(self)
+
+    monkeypatch.setattr(hmod.Helper, "offer", offer)
+    monkeypatch.setattr(hmod.Helper, "__init__", init)
+    out = []
+    for workers in (1, 2):
+        state["failed"] = 0
+        cfg = _saddle_config(tmp_path, "sampled")
+        cfg["operation"]["workers"] = workers
+        passes = json.loads(json.dumps(camkit.run(cfg, write=False).summary["passes"]))
+        passes[0]["certificate"].pop("seconds")
+        out.append(passes)
+    assert out[0] == out[1] and out[0][0]["n_modifications"] >= 1
+    # one per motion whose samples pass; the failed one's withdrawn as it failed, none left
+    assert len(offers) >= 2 and not any(listed) and not helpers[0]._offers
+
+
+def test_a_failing_one_pass_run_stops_its_helper(tmp_path, monkeypatch):
+    """A pass whose loop does not converge raises; its run kills the helper's worker
+    (abandon) instead of waiting for the certificates it began, and leaves no offer."""
+    from camkit.errors import InfeasibleError
+    from camkit.verify import helper as hmod
+
+    helpers = []
+    real = hmod.Helper.abandon
+
+    def abandon(self):
+        helpers.append(self)
+        real(self)
+
+    monkeypatch.setattr(hmod.Helper, "abandon", abandon)
+    path = tmp_path / "rib.json"
+    path.write_text(json.dumps(surfaces.floor_with_rib()))
+    cfg = {"name": "rib", "surface": str(path), "cutter": {"radius": R, "length": L},
+           "operation": {"direction": "v", "passes": [0.0], "max_iterations": 2, "workers": 2},
+           "output": {"dir": str(tmp_path / "out")}}
+    with pytest.raises(InfeasibleError, match="did not converge"):
+        camkit.run(cfg, write=False)
+    assert len(helpers) == 1 and helpers[0].broken and not helpers[0]._offers
+
+
 @pytest.mark.parametrize("verification", ["sampled", "certified"])
 def test_verification_key_decides_the_loop(tmp_path, monkeypatch, verification):
     """A certificate that fails where the samples pass: ``certified`` refines there (a

@@ -197,7 +197,9 @@ def test_a_scene_and_obstacles_pickle_without_fcl_and_answer_the_same(holder_ban
     c = v.cutter
     scene, obst = pickle.loads(pickle.dumps(v.scene)), pickle.loads(pickle.dumps(v.obstacles))
     assert scene._gouge is None and scene._clear is None and obst._bvh is None
-    for a, b in ((v.scene, scene), (v.scene, scene)):  # fresh, then with built BVHs
+    grown = pickle.loads(pickle.dumps(v.scene))  # its gouge BVH grown by other segments first
+    grown.swept_bottom_gouges(m[-1:20:-1], m[-2:19:-1], R)
+    for a, b in ((v.scene, scene), (v.scene, scene), (v.scene, grown)):  # fresh, built, grown
         g0, g1 = a.swept_bottom_gouges(m[:-1], m[1:], R), b.swept_bottom_gouges(m[:-1], m[1:], R)
         assert g0.any() and not g0.all()
         np.testing.assert_array_equal(g0, g1)
@@ -273,3 +275,61 @@ def test_an_offer_is_taken_when_the_worker_is_free_or_done_here_when_due(holder_
     finally:
         vmod.OFFER_MAX_FACES = vmod_max
     _same(v.offer("verify_polyline", *args).result().checks, alone.checks)
+
+
+def test_a_killed_worker_leaves_everything_to_this_process(verifier):
+    """The worker killed: its task fails, the pool is broken, and from then on splits,
+    offers and begun work are all done here, with the same numbers; the watcher ends."""
+    import os
+    import signal
+    import time
+    from concurrent.futures.process import BrokenProcessPool
+
+    m = _poses(verifier, 2 * SPLIT_MIN_POSES, seed=9)
+    side = np.ones(len(m), bool)
+    whole = verifier.checker.check(m, side_mask=side)
+    with ProcessPoolExecutor(max_workers=1) as pool:
+        helper = Helper(pool, pool.submit(os.getpid).result())
+        busy = helper.submit(time.sleep, 60.0)
+        waiting = helper.offer(verifier.checker.check, m, side)  # queued behind it
+        os.kill(helper.pid, signal.SIGKILL)
+        assert isinstance(busy.exception(timeout=30), BrokenProcessPool)
+        assert not helper.idle() and helper.broken and not helper._offers
+        _same(waiting.result(), whole)
+        near, far = helper.split(verifier.checker, "check", {"matrices": m, "side_mask": side})
+        assert far is None
+        _same(near, whole)
+        _same(helper.begin(verifier.checker.check, m, side)(), whole)
+        watcher = helper._watcher
+        if watcher is not None:
+            watcher.join(timeout=30)
+        assert watcher is None or not watcher.is_alive()
+
+
+def test_abandon_kills_the_worker_instead_of_waiting_for_it():
+    """A failed run does not wait for its worker's long task: abandon kills the worker,
+    the task fails at once and the pool shuts down."""
+    import os
+    import time
+    from concurrent.futures.process import BrokenProcessPool
+
+    with ProcessPoolExecutor(max_workers=1) as pool:
+        helper = Helper(pool, pool.submit(os.getpid).result())
+        long = helper.submit(time.sleep, 600.0)
+        offer = helper.offer(int, "7")
+        helper.abandon()
+        assert isinstance(long.exception(timeout=60), BrokenProcessPool)
+        assert helper.broken and offer.result() == 7  # done here
+
+
+def test_an_offer_done_here_uses_its_own_route():
+    """Claimed before the worker took it, an offer runs ``here`` (the verifier that may
+    split with the worker), not the worker's copy of the call."""
+    import time
+
+    with ProcessPoolExecutor(max_workers=1) as pool:
+        helper = Helper(pool)
+        busy = helper.submit(time.sleep, 2.0)
+        offer = helper.offer(int, "1", here=lambda: 2)
+        assert offer.result() == 2 and offer._future is None
+        busy.result()

@@ -152,3 +152,26 @@ def test_pass_cls_insert_keeps_order_and_rows_together():
     m2 = m.with_postures([1], [4.0], [2.0], m.poses[[0]])
     assert m2.lead[1] == 4.0 and m.lead[1] == 8.0          # a value: the original is kept
     np.testing.assert_array_equal(m2.poses[1], m.poses[0])
+
+
+def test_work_begun_on_a_motion_is_withdrawn_when_it_fails():
+    """``ahead`` is called for each motion whose samples pass; what it returns is
+    cancelled if that motion then fails, and left alone for the one that passes."""
+
+    class Handle:
+        def __init__(self):
+            self.cancelled = False
+
+        def cancel(self):
+            self.cancelled = True
+
+    class Ahead(StubInterpolation):
+        def verify(self, path, curve, cls, verifier, samples_per_segment, ahead=None):
+            ahead(path, None)  # as if the samples passed; the fitness decides below
+            return super().verify(path, curve, cls, verifier, samples_per_segment)
+
+    handles = []
+    res = plan_pass(curve(), StubVerifier(), settings(), Ahead(max_gap=0.2),
+                    ahead=lambda p, c: handles.append(Handle()) or handles[-1])
+    assert len(handles) == len(res.rounds) >= 2
+    assert all(h.cancelled for h in handles[:-1]) and not handles[-1].cancelled

@@ -252,8 +252,8 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         ``ahead(motion, check)`` as soon as a motion's checks at its samples pass
         (``check``: theirs), before those between them and its confirmation: work on the
         motion that may begin beside them (the pipeline offers the checks of its GOTO
-        path to the helper process). Most motions it is called with are the result;
-        one that fails later is followed by another call.
+        path to the helper process). It may return what it began, with a ``cancel()``
+        method, which is called if the motion then fails its checks.
 
     Returns
     -------
@@ -289,13 +289,19 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         path = interpolation.build(cls, radius)
         begun = []  # a deferred certificate starts once the samples pass (the rest rarely fails)
 
-        def early(p, c, b=begun):
+        started = []  # what ``ahead`` began: withdrawn if the motion fails later
+
+        def early(p, c, b=begun, s=started):
             if deferred:
                 b.append(certify(p))
             if ahead is not None:
-                ahead(p, c)
+                s.append(ahead(p, c))
         check = interpolation.verify(path, curve, cls, verifier, settings.samples_per_segment,
                                      ahead=early if deferred or ahead is not None else None)
+        if not check.ok:
+            for work in started:
+                if work is not None:
+                    work.cancel()
         pf, ff = check.pose_fails, check.fit_fails
         rounds.append(Round(len(cls), check.max_gouge, check.max_deviation, check.collisions,
                             int(pf.sum()), int(ff.sum()), check.hull_flags))

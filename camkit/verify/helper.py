@@ -1,33 +1,41 @@
-"""A second process beside a one-pass run: the pass's certificate, and halves of its
-exact checks while it has nothing else to do.
+"""A second process beside a one-pass run: the pass's certificate, halves of its exact
+checks while it has nothing else to do, and whole checks offered to it.
 
 A run of one pass plans it in its own process; the machine's other core would idle. A
 :class:`Helper` wraps a one-worker process pool started before any scene is built (so it
-holds none of the scenes' memory) and does two things for the pass:
+does not inherit the scenes' memory) and does three things for the pass:
 
 - its certificate (:meth:`~camkit.verify.verifier.Verifier.certify_in`), beside the
   checks of the machine's path that follow it;
-- until then, the second half of each large batch of exact pose checks and of surface
+- while idle, the second half of each large batch of exact pose checks and of surface
   points' intrusion tests (:meth:`split`): both are numpy only and need no FCL object, so
   the worker gets the :class:`~camkit.verify.interference.InterferenceChecker` and the
   :class:`~camkit.verify.scene.SurfaceSamples` once and the pose matrices of each batch;
-  and a GOTO path's fitness, beside that path's pose checks (:meth:`begin`, an offer);
-- work offered to whichever process is free first (:meth:`offer`): the checks of a GOTO
-  path, offered while the motion it samples is still being confirmed, are taken by the
-  worker as soon as the certificate leaves it idle, else done here when they are due.
+- work offered to whichever process is free first (:meth:`offer`; :meth:`begin` is one):
+  the checks of a GOTO path, offered while the motion it samples is still being
+  confirmed, are taken by the worker as soon as the certificate leaves it idle (with a
+  copy of the pass's band, whose FCL objects it builds itself), else done here when they
+  are due; a GOTO path's fitness, beside that path's pose checks here.
 
 Results do not depend on the split: each pose's figures are computed from that pose
 alone (per-point seeds and Newton iterations, blocks of whole poses; a k-d tree ball and
 its points), so a batch checked in two parts gives the same numbers, bit for bit, as in
-one (tests/test_helper.py). The
-split is taken only when the worker is idle, so a certificate is never delayed by it, and
-which batches were split (a matter of timing) changes no figure of a run.
+one (tests/test_helper.py). The split is taken only when the worker is idle, so a
+certificate is never delayed by it, and which batches were split and which process took
+an offer (a matter of timing) changes no figure of a run.
+
+A worker that fails costs only time: a failed task is computed here again (the same
+numbers, or the same error), and once the pool is broken (the worker killed) everything
+is done here.
 """
 from __future__ import annotations
 
 import itertools
+import os
+import signal
 import threading
 from concurrent.futures import Executor, Future, wait
+from concurrent.futures.process import BrokenProcessPool
 
 __all__ = ["Helper", "Offer", "SPLIT_MIN_POSES", "SPLIT_SHARE"]
 
@@ -45,73 +53,123 @@ _WORKER_OBJECTS: dict = {}
 class Helper:
     """A one-worker process pool working for one run's pass (module notes).
 
-    The objects it sends are kept on both sides for the run: a one-pass run has one
-    checker and the surface samples of its band (a link's band shares them), so a few.
-    Where the worker fails (a task raises, the pool breaks), that part of the batch is
-    computed here instead: the same numbers, or the same error.
+    The objects it sends by token are kept on both sides for the run: a one-pass run has
+    one checker and the surface samples of its band (a link's band shares them), so a
+    few. Where the worker fails (a task raises, the pool breaks), that part is computed
+    here instead: the same numbers, or the same error; a broken pool (:attr:`broken`)
+    is given nothing more.
 
     Parameters
     ----------
     executor : concurrent.futures.Executor
         A process pool of one worker (``ProcessPoolExecutor(max_workers=1)``).
+    pid : int, optional
+        The worker's process id, for :meth:`abandon`.
     """
 
-    def __init__(self, executor: Executor):
+    def __init__(self, executor: Executor, pid: int | None = None):
         self.executor = executor
+        self.pid = pid
+        self.broken = False
         self._pending: list[Future] = []
         self._tokens: dict[int, tuple[int, object]] = {}
         self._count = itertools.count()
         self._offers: list[Offer] = []
+        self._watcher: threading.Thread | None = None
         self._lock = threading.Lock()  # the offers' watcher thread shares the lists
 
     def submit(self, fn, *args) -> Future:
-        """``executor.submit(fn, *args)``, remembered so that :meth:`idle` sees it."""
-        future = self.executor.submit(fn, *args)
+        """``executor.submit(fn, *args)``, remembered so that :meth:`idle` sees it; raises
+        ``BrokenProcessPool`` once the pool is broken."""
         with self._lock:
-            self._pending.append(future)
+            return self._submit(fn, args)
+
+    def _submit(self, fn, args) -> Future:
+        """:meth:`submit` with the lock held."""
+        if self.broken:
+            raise BrokenProcessPool("the helper's worker is gone")
+        try:
+            future = self.executor.submit(fn, *args)
+        except Exception:
+            self._break()
+            raise
+        self._pending.append(future)
         return future
 
-    def idle(self) -> bool:
-        """Whether every task given to the worker has finished. When it has and work is
-        on offer (:meth:`offer`), the oldest offer is given to the worker now, so the
-        answer is False."""
-        with self._lock:
-            self._pending = [f for f in self._pending if not f.done()]
-            if self._pending or not self._offers:
-                return not self._pending
-            offer = self._offers.pop(0)
-            try:
-                offer._future = self.executor.submit(offer.fn, *offer.args)
-            except Exception:  # noqa: BLE001 - a broken pool: the offer is done here when due
-                return True
-            self._pending.append(offer._future)
-            return False
+    def _break(self):
+        """The pool is broken (lock held): nothing more is given to it, and what was on
+        offer is done here when due."""
+        self.broken = True
+        self._offers.clear()
 
-    def offer(self, fn, *args) -> Offer:
+    def idle(self) -> bool:
+        """Whether every task given to the worker has finished (False once the pool is
+        broken). When it has and work is on offer (:meth:`offer`), the oldest offer is
+        given to the worker now, so the answer is then False."""
+        with self._lock:
+            return self._idle()
+
+    def _idle(self) -> bool:
+        """:meth:`idle` with the lock held."""
+        if self.broken:
+            return False
+        done = [f for f in self._pending if f.done()]
+        if any(not f.cancelled() and isinstance(f.exception(), BrokenProcessPool) for f in done):
+            self._break()
+            return False
+        self._pending = [f for f in self._pending if not f.done()]
+        if self._pending or not self._offers:
+            return not self._pending
+        offer = self._offers.pop(0)
+        try:
+            offer._future = self._submit(offer.fn, offer.args)
+        except Exception:  # noqa: BLE001 - a broken pool: the offer is done here when due
+            return False
+        return False
+
+    def offer(self, fn, *args, here=None) -> Offer:
         """``fn(*args)`` for whichever process is free first: the worker, as soon as it is
-        idle (a watcher thread waits for that), or this one, when :meth:`Offer.result`
-        is called before the worker took it. ``fn`` and ``args`` must pickle; the result
-        is the same either way."""
-        offer = Offer(self, fn, args)
+        idle (one watcher thread waits for that), or this one, when :meth:`Offer.result`
+        is called before the worker took it (then ``here()`` if given: the same work
+        done with what this process has, e.g. a verifier that may split with the
+        worker). ``fn`` and ``args`` must pickle; the result is the same either way.
+
+        Work the worker has taken runs to its end even if withdrawn (:meth:`Offer.cancel`),
+        its result ignored: until then the worker takes nothing else."""
+        offer = Offer(self, fn, args, here)
         with self._lock:
+            if self.broken:
+                return offer
             self._offers.append(offer)
-        self.idle()  # taken now if the worker is idle
-        with self._lock:
-            waiting = offer in self._offers
-        if waiting:
-            threading.Thread(target=self._hand_over, daemon=True).start()
+            self._idle()  # taken now if the worker is idle
+            if offer in self._offers and (self._watcher is None or not self._watcher.is_alive()):
+                self._watcher = threading.Thread(target=self._hand_over, daemon=True)
+                self._watcher.start()
         return offer
 
     def _hand_over(self):
-        """Wait until the worker is idle, then give it the oldest offer (the watcher
-        thread of :meth:`offer`); done when no offer is left."""
+        """The watcher thread: wait until the worker is idle, then give it the oldest
+        offer; done when no offer is left (or the pool is broken)."""
         while True:
             with self._lock:
-                if not self._offers:
+                if self.broken or not self._offers:
+                    self._watcher = None
                     return
                 pending = list(self._pending)
             wait(pending)
             self.idle()
+
+    def abandon(self):
+        """A run that fails stops its worker (SIGKILL, with :attr:`pid`) rather than wait
+        for the certificates and offers it can no longer use; the pool then shuts down
+        at once."""
+        with self._lock:
+            self._break()
+        if self.pid is not None:
+            try:
+                os.kill(self.pid, signal.SIGKILL)
+            except OSError:  # already gone
+                pass
 
     def split(self, obj, method: str, per_pose: dict, **fixed):
         """``getattr(obj, method)(**per_pose, **fixed)`` over a batch of poses, the worker
@@ -176,19 +234,20 @@ class Offer:
     """Work offered by :meth:`Helper.offer`: taken by the worker, or done here when its
     result is due first."""
 
-    def __init__(self, helper: Helper, fn, args):
+    def __init__(self, helper: Helper, fn, args, here=None):
         self.helper, self.fn, self.args = helper, fn, args
+        self.here = here if here is not None else (lambda: fn(*args))
         self._future: Future | None = None
 
     def result(self):
         """The result: the worker's if it took the work (here again should it have
         failed), else computed here now."""
         if self._claim():
-            return self.fn(*self.args)
+            return self.here()
         try:
             return self._future.result()
         except Exception:  # noqa: BLE001 - the worker failed: here (or the same error)
-            return self.fn(*self.args)
+            return self.here()
 
     def cancel(self):
         """Withdraw the offer if the worker has not taken it (else it runs on, its result

@@ -53,11 +53,11 @@ PASS_BAND_POINTS = 400
 PASS_BAND_SPACING = 0.25
 #: Refinements of :func:`pass_points` at most (each halves the too-long intervals).
 PASS_POINTS_MAX_HALVINGS = 30
-#: :meth:`Verifier.offer` gives work to the helper only with a scene of at most this many
-#: gouge-mesh faces: the helper builds its own BVHs of the copy (about 0.5 kB a face of
-#: the part the discs reach, besides the copy's arrays), which would otherwise add as much
-#: again as this process's scene to the run's memory (case C of bench/speed.py, 296k
-#: faces: the helper's peak 172 MB against 120 MB). A larger scene's work is done here.
+#: :meth:`Verifier.offer` gives work to the helper only with at most this many faces of
+#: gouge mesh and obstacles: the helper builds its own BVHs of the copy (about 0.5 kB a
+#: face of the part the discs reach, besides the copy's arrays), which would otherwise add
+#: as much again as this process's scene to the run's memory (case C of bench/speed.py,
+#: 296k faces: the helper's peak 172 MB against 120 MB). A larger scene's work is done here.
 OFFER_MAX_FACES = 2**17
 #: :meth:`Verifier.clear_of_part` grows the cutter by this many times the clearance
 #: mesh's tolerance: twice covers the surface-to-mesh distance (chordal error plus the
@@ -89,8 +89,8 @@ class Verifier:
         A second process for a one-pass run (:mod:`camkit.verify.helper`): it computes
         the certificate beside the work that follows (:meth:`certify_in`) and, while
         idle, half of each large batch of exact checks and intrusion tests
-        (:meth:`exact`, :meth:`intrusion`) and a GOTO path's fitness (:meth:`begin`).
-        None: all here.
+        (:meth:`exact`, :meth:`intrusion`), a GOTO path's fitness (:meth:`begin`) and
+        whole checks offered to it (:meth:`offer`). None: all here.
     """
 
     surface: Surface
@@ -166,15 +166,20 @@ class Verifier:
 
     def offer(self, method: str, *args):
         """``getattr(self, method)(*args)`` for whichever process is free first
-        (:meth:`Helper.offer`): an object whose ``result()`` returns it (computed then,
-        here, without a :attr:`helper`). The worker gets this verifier without its
-        helper; its scene and obstacles build their own FCL objects there (the same
-        answers). For a whole check that may begin before it is due: a GOTO path's,
-        offered while the motion it samples is confirmed. With a gouge mesh of more than
-        ``OFFER_MAX_FACES`` faces it is done here (memory)."""
-        if self.helper is None or len(self.scene.gouge_faces) > OFFER_MAX_FACES:
-            return _Here(lambda: getattr(self, method)(*args))
-        return self.helper.offer(_call_method, replace(self, helper=None), method, args)
+        (:meth:`Helper.offer`): an object whose ``result()`` returns it. The worker gets
+        this verifier without its helper, its scene and obstacles building their own FCL
+        objects there (the same answers); done here (when the result is due first, or
+        without a helper) it is this verifier's, which may split its batches with the
+        worker. For a whole check that may begin before it is due: a GOTO path's,
+        offered while the motion it samples is confirmed. A scene and obstacles of more
+        than ``OFFER_MAX_FACES`` faces stay here (memory)."""
+        here = lambda: getattr(self, method)(*args)  # noqa: E731
+        faces = len(self.scene.gouge_faces) + (0 if self.obstacles is None
+                                               else len(self.obstacles.faces))
+        if self.helper is None or faces > OFFER_MAX_FACES:
+            return _Here(here)
+        return self.helper.offer(_call_method, replace(self, helper=None), method, args,
+                                 here=here)
 
     def intrusion(self, matrices, shank) -> PoseChecks:
         """How deep the scene's surface points lie inside the cutter at poses
@@ -296,11 +301,15 @@ class Verifier:
 
     def certify_in(self, motion: RationalMotion, resolution: float | None = None):
         """:meth:`certify` as a task of the :attr:`helper` process: a
-        ``concurrent.futures.Future`` of the same :class:`Certificate`. The task gets this
+        ``concurrent.futures.Future`` of the same :class:`Certificate` (the certificate
+        itself when the pool is broken: computed here). The task gets this
         verifier without its FCL objects (they cannot be pickled; the certificate needs
         none of them) and without the helper."""
-        return self.helper.submit(_certify, replace(self, scene=None, obstacles=None,
-                                                    helper=None), motion, resolution)
+        try:
+            return self.helper.submit(_certify, replace(self, scene=None, obstacles=None,
+                                                        helper=None), motion, resolution)
+        except Exception:  # noqa: BLE001 - a broken pool: here, at once
+            return self.certify(motion, resolution)
 
     def confirm(self, motion: RationalMotion, curve: PassCurve, check: MotionCheck,
                 tolerance: float) -> MotionCheck:
