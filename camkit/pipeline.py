@@ -583,9 +583,9 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
         axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
         # the checks' frames turned as the motion's (x to the CC point), where FCL tests first
         spins = motion.matrices(x)[:, :3, 0]
-        return motion, x, tips, axes, band.offer(
-            "verify_polyline", tips, axes, curve, APT_CHECK_SAMPLES, len(check.fit_w) - 1,
-            apt_limits, ctx.apt_tol, spins)
+        return motion, x, tips, axes, band.begin_polyline(
+            tips, axes, curve, APT_CHECK_SAMPLES, len(check.fit_w) - 1, apt_limits,
+            ctx.apt_tol, spins)
 
     early = []  # the GOTO path of the last motion whose samples passed
 

@@ -324,9 +324,10 @@ def test_a_helper_process_computes_the_same_certificate(tmp_path):
 
 
 def test_the_goto_path_checked_by_the_helper_gives_the_same_run(tmp_path, monkeypatch):
-    """The GOTO path's checks, offered to the helper once the motion's samples pass and
-    taken by it when the certificate is done (here always: the result waits for that),
-    give the same figures and outputs as in this process."""
+    """The GOTO path's checks (its pose checks and its fitness, offered apart), offered to
+    the helper once the motion's samples pass and taken by it when the certificate is
+    done (here always: the results wait for that), give the same figures and outputs as
+    in this process."""
     import time
 
     from camkit.verify import helper as hmod
@@ -351,7 +352,7 @@ def test_the_goto_path_checked_by_the_helper_gives_the_same_run(tmp_path, monkey
         passes = json.loads(json.dumps(res.summary["passes"]))
         passes[0]["certificate"].pop("seconds")
         out.append(passes)
-    assert taken == [True] and out[0] == out[1]
+    assert len(taken) == 2 and all(taken) and out[0] == out[1]  # its pose checks, its fitness
 
 
 def test_a_motion_that_fails_its_confirmation_withdraws_its_goto_offer(tmp_path, monkeypatch):

@@ -137,7 +137,6 @@ def test_a_pool_that_refuses_work_leaves_everything_to_this_process(verifier):
     whole = verifier.checker.check(m, side_mask=side)
     assert far is None
     _same(near, whole)
-    _same(helper.begin(verifier.checker.check, m, side)(), whole)
     offer = helper.offer(verifier.checker.check, m, side)
     assert not helper._offers and offer._future is None
     _same(offer.result(), whole)
@@ -157,8 +156,8 @@ def test_a_polylines_fitness_in_the_worker_is_the_same(verifier):
     with ProcessPoolExecutor(max_workers=1) as pool:
         helper = Helper(pool)
         begun = []
-        real = helper.begin
-        helper.begin = lambda fn, *a: begun.append(a[0]) or real(fn, *a)
+        real = helper.offer
+        helper.offer = lambda fn, *a, **k: begun.append(a[0]) or real(fn, *a, **k)
         both = replace(verifier, helper=helper).verify_polyline(tips, axes, curve, 2, 200)
     assert len(begun) == 1 and isinstance(begun[0].__self__, PolyLine)
     np.testing.assert_array_equal(both.fit_h, alone.fit_h)
@@ -299,7 +298,7 @@ def test_a_killed_worker_leaves_everything_to_this_process(verifier):
         near, far = helper.split(verifier.checker, "check", {"matrices": m, "side_mask": side})
         assert far is None
         _same(near, whole)
-        _same(helper.begin(verifier.checker.check, m, side)(), whole)
+        _same(helper.offer(verifier.checker.check, m, side).result(), whole)
         watcher = helper._watcher
         if watcher is not None:
             watcher.join(timeout=30)
@@ -333,3 +332,29 @@ def test_an_offer_done_here_uses_its_own_route():
         offer = helper.offer(int, "1", here=lambda: 2)
         assert offer.result() == 2 and offer._future is None
         busy.result()
+
+
+def test_a_path_check_does_what_the_worker_has_not_taken_first():
+    """A GOTO path's check begun as two offers: the part the worker did not take is done
+    here before the worker's is waited for."""
+    from camkit.verify.motion_check import PathCheck
+
+    order = []
+
+    class Part:
+        def __init__(self, name, taken, value):
+            self.name, self.taken, self.value = name, taken, value
+
+        def result(self):
+            order.append(self.name)
+            return self.value
+
+    checks = PoseChecks.zeros(2)
+    lim = Limits(0.01, 0.001)
+    for poses_taken in (True, False):
+        order.clear()
+        check = PathCheck(Part("poses", poses_taken, (np.array([0.0, 1.0]), checks, 3)),
+                          Part("fitness", not poses_taken, np.zeros(4)), np.linspace(0, 1, 4),
+                          lim).result()
+        assert order == (["fitness", "poses"] if poses_taken else ["poses", "fitness"])
+        assert check.hull_flags == 3 and check.ok

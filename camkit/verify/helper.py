@@ -11,11 +11,12 @@ does not inherit the scenes' memory) and does three things for the pass:
   points' intrusion tests (:meth:`split`): both are numpy only and need no FCL object, so
   the worker gets the :class:`~camkit.verify.interference.InterferenceChecker` and the
   :class:`~camkit.verify.scene.SurfaceSamples` once and the pose matrices of each batch;
-- work offered to whichever process is free first (:meth:`offer`; :meth:`begin` is one):
+- work offered to whichever process is free first (:meth:`offer`):
   the checks of a GOTO path, offered while the motion it samples is still being
   confirmed, are taken by the worker as soon as the certificate leaves it idle (with a
   copy of the pass's band, whose FCL objects it builds itself), else done here when they
-  are due; a GOTO path's fitness, beside that path's pose checks here.
+  are due (its pose checks and its fitness apart, so that this process takes the one
+  the worker has not when it is free); a GOTO path's fitness beside its pose checks.
 
 Results do not depend on the split: each pose's figures are computed from that pose
 alone (per-point seeds and Newton iterations, blocks of whole poses; a k-d tree ball and
@@ -213,12 +214,6 @@ class Helper:
             self._tokens.pop(id(obj), None)  # sent again with the next task
             return near, call(**rest, **fixed)  # raises again if the input is at fault
 
-    def begin(self, fn, *args):
-        """``fn(*args)`` offered (:meth:`offer`): taken by the worker as soon as it is idle
-        before the result is due, else done here then. A callable that returns the
-        result. ``fn`` and ``args`` must pickle."""
-        return self.offer(fn, *args).result
-
     def _token(self, obj) -> tuple[int, bool]:
         """The worker's name for ``obj`` and whether it is sent for the first time. The
         object is held here, so its ``id`` is not reused while it has a token."""
@@ -238,6 +233,11 @@ class Offer:
         self.helper, self.fn, self.args = helper, fn, args
         self.here = here if here is not None else (lambda: fn(*args))
         self._future: Future | None = None
+
+    @property
+    def taken(self) -> bool:
+        """Whether the worker took the work."""
+        return self._future is not None
 
     def result(self):
         """The result: the worker's if it took the work (here again should it have

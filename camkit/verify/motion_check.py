@@ -29,7 +29,8 @@ from camkit.verify.interference import PoseChecks
 if TYPE_CHECKING:  # the verifier calls these functions with itself
     from camkit.verify.verifier import Verifier
 
-__all__ = ["Limits", "MotionCheck", "PolyLine", "verify_motion", "verify_polyline", "verify_path",
+__all__ = ["Limits", "MotionCheck", "PolyLine", "PathCheck", "verify_motion", "verify_polyline",
+           "begin_polyline", "verify_path", "begin_path",
            "check_poses", "confirm", "sample_parameters", "REFINE_DEPTH", "FIT_SPACING"]
 
 #: Bisections of an interval that FCL flags but whose end samples pass.
@@ -325,10 +326,19 @@ def verify_polyline(verifier: Verifier, tips, axes, curve, limits: Limits,
     MotionCheck
         ``x`` is the poly-line parameter (GOTO index plus fraction).
     """
+    return begin_polyline(verifier, tips, axes, curve, limits, samples_per_move,
+                          fitness_samples, rim_grow, spins).result()
+
+
+def begin_polyline(verifier: Verifier, tips, axes, curve, limits: Limits, samples_per_move,
+                   fitness_samples, rim_grow=0.0, spins=None,
+                   offer_poses: bool = False) -> PathCheck:
+    """:func:`verify_polyline` begun: its parts offered to the verifier's helper process
+    (the pose checks too with ``offer_poses``), its ``result()`` the check."""
     path = PolyLine(np.asarray(tips, dtype=float), np.asarray(axes, dtype=float),
                     None if spins is None else np.asarray(spins, dtype=float))
-    return verify_path(verifier, path.matrices, tips, curve, limits, samples_per_move,
-                       fitness_samples, rim_grow, path.tip_axis)
+    return begin_path(verifier, path.matrices, tips, curve, limits, samples_per_move,
+                      fitness_samples, rim_grow, path.tip_axis, offer_poses)
 
 
 @dataclass(frozen=True, eq=False)
@@ -369,8 +379,18 @@ class PolyLine:
 
 
 def verify_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, samples_per_move,
-                fitness_samples, rim_grow=0.0, tip_axis_at=None):
-    """Check a machine's path of moves between blocks, whatever it interpolates.
+                fitness_samples, rim_grow=0.0, tip_axis_at=None) -> MotionCheck:
+    """Check a machine's path of moves between blocks, whatever it interpolates: its pose
+    checks here, its fitness perhaps beside them in the helper (:func:`begin_path`)."""
+    return begin_path(verifier, pose_at, tips, curve, limits, samples_per_move,
+                      fitness_samples, rim_grow, tip_axis_at).result()
+
+
+def begin_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, samples_per_move,
+               fitness_samples, rim_grow=0.0, tip_axis_at=None,
+               offer_poses: bool = False) -> PathCheck:
+    """Begin the check of a machine's path of moves between blocks, whatever it
+    interpolates.
 
     Parameters
     ----------
@@ -397,13 +417,16 @@ def verify_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, sample
         ``(k,) -> ((k, 3), (k, 3))``: the tips and unit axes of ``pose_at`` (all the
         fitness needs, cheaper than whole matrices); default: read from ``pose_at``.
         Given, it must pickle (a method of a value such as :class:`PolyLine`): the
-        fitness is then measured in the verifier's helper process, when it is idle,
-        beside the pose checks (:meth:`Verifier.begin`).
+        fitness is then offered to the verifier's helper process, beside the pose checks
+        (:meth:`Verifier.begin`).
+    offer_poses : bool
+        Offer the pose checks to the helper process too (:meth:`Verifier.offer`;
+        ``pose_at`` must then pickle): for a check begun before it is due.
 
     Returns
     -------
-    MotionCheck
-        ``x`` is the path parameter.
+    PathCheck
+        Its ``result()`` is the :class:`MotionCheck`, ``x`` the path parameter.
     """
     radius = verifier.cutter.radius
     s = sample_parameters(np.arange(len(tips), dtype=float), samples_per_move)
@@ -419,10 +442,54 @@ def verify_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, sample
         def tip_axis_at(si):
             m = pose_at(si)
             return m[..., :3, 3], m[..., :3, 2]
+    # the pose checks (the larger part) offered first, so that the worker takes them first
+    poses = (verifier.offer("check_poses", pose_at, s, limits) if offer_poses
+             else _Now(lambda: check_poses(verifier, pose_at, s, limits)))
     fitness = verifier.begin(sampled_deviation, tip_axis_at, dense, radius + rim_grow, pts,
                              normals, here=here)
-    x, checks, flags = check_poses(verifier, pose_at, s, limits)
-    return MotionCheck(x, checks, w, fitness(), np.full(len(w), np.nan), flags, limits)
+    return PathCheck(poses, fitness, w, limits)
+
+
+@dataclass(frozen=True, eq=False)
+class PathCheck:
+    """A machine path's check in two parts, each perhaps begun in the verifier's helper
+    process (:meth:`Verifier.offer`, :meth:`Verifier.begin`): its pose checks
+    (``poses.result()``: ``x, checks, hull_flags`` of :func:`check_poses`) and its
+    fitness (``fitness.result()``: the heights at ``w``)."""
+
+    poses: object
+    fitness: object
+    w: np.ndarray
+    limits: Limits
+
+    def result(self) -> MotionCheck:
+        """The path's check. Parts the worker has not taken are done here first, then
+        the worker's waited for."""
+        parts = sorted((self.poses, self.fitness), key=lambda o: getattr(o, "taken", False))
+        got = {id(o): o.result() for o in parts}
+        x, checks, flags = got[id(self.poses)]
+        return MotionCheck(x, checks, self.w, got[id(self.fitness)],
+                           np.full(len(self.w), np.nan), flags, self.limits)
+
+    def cancel(self):
+        """Withdraw both parts where the worker has not taken them."""
+        self.poses.cancel()
+        self.fitness.cancel()
+
+
+class _Now:
+    """Work done here when its result is asked for."""
+
+    taken = False
+
+    def __init__(self, work):
+        self.work = work
+
+    def result(self):
+        return self.work()
+
+    def cancel(self):
+        pass
 
 
 def confirm(verifier: Verifier, motion, curve, check: MotionCheck, x) -> MotionCheck:

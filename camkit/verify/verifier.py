@@ -156,13 +156,12 @@ class Verifier:
     def begin(self, fn, *args, here: bool = False):
         """``fn(*args)`` for the :attr:`helper` process to take as soon as it is idle,
         beside what this process does next, else done here when the result is due
-        (:meth:`Helper.begin`; with ``here`` or no helper: here, at once): a callable that
-        returns the result. For numpy-only work whose inputs pickle (a poly-line's
+        (:meth:`Helper.offer`; with ``here`` or no helper: here, then): an object whose
+        ``result()`` returns it. For numpy-only work whose inputs pickle (a poly-line's
         fitness)."""
         if self.helper is None or here:
-            result = fn(*args)
-            return lambda: result
-        return self.helper.begin(fn, *args)
+            return _Here(lambda: fn(*args))
+        return self.helper.offer(fn, *args)
 
     def offer(self, method: str, *args):
         """``getattr(self, method)(*args)`` for whichever process is free first
@@ -276,6 +275,17 @@ class Verifier:
         return mc.verify_polyline(self, tips, axes, curve, limits or self.limits,
                                   samples_per_move, fitness_samples, rim_grow, spins)
 
+    def begin_polyline(self, tips, axes, curve: PassCurve, samples_per_move: int,
+                       fitness_samples: int, limits: Limits | None = None,
+                       rim_grow: float = 0.0, spins=None):
+        """:meth:`verify_polyline` begun before it is due: its pose checks and its fitness
+        offered to the :attr:`helper` process apart (:func:`~camkit.verify.motion_check.
+        begin_polyline`); the result's ``result()`` is the check (what the worker has not
+        taken by then is done here)."""
+        return mc.begin_polyline(self, tips, axes, curve, limits or self.limits,
+                                 samples_per_move, fitness_samples, rim_grow, spins,
+                                 offer_poses=True)
+
     def verify_path(self, pose_at, tips, curve: PassCurve, samples_per_move: int,
                     fitness_samples: int, limits: Limits | None = None,
                     rim_grow: float = 0.0) -> MotionCheck:
@@ -322,6 +332,8 @@ class Verifier:
 
 class _Here:
     """Work done here when its result is due (:meth:`Verifier.offer` without a helper)."""
+
+    taken = False
 
     def __init__(self, work):
         self.work = work
