@@ -601,8 +601,7 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
                         certify=band.certify_in if helped else None,
                         ahead=ahead if helped else None)
     except BaseException:
-        for *_, offer in early:  # not for the worker to take now
-            offer.cancel()
+        _drop_begun(band, early)
         raise
     times["plan"] += time.perf_counter() - t
     t = time.perf_counter()
@@ -614,6 +613,7 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
     ends = _pass_ends(ctx, res, tips, axes)  # meanwhile the helper may check the GOTO path
     apt_check = offer.result()
     if not apt_check.ok:
+        _drop_begun(band, early)
         missed = int(np.count_nonzero(~np.isfinite(apt_check.fit_h)))
         unreached = f", {missed} design points not reached by the bottom face" if missed else ""
         raise InfeasibleError(
@@ -639,6 +639,17 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
                tuple(member_at(ctx.patch, res.cls.uv)))
     return PassOutcome(res, x, tips, axes, apt_check, band.fcl_swept_bottom, mp,
                        ctx.surface.name, ends, members)
+
+
+def _drop_begun(band, early):
+    """A pass piece that fails: its offers are withdrawn, and a helper still busy with its
+    work (a certificate, a taken offer) is stopped (:meth:`Helper.abandon`), the rest of
+    the run then done in this process, rather than the next piece's work queueing behind
+    work nobody will use (a skipped piece's certificate can take tens of seconds)."""
+    for *_, offer in early:
+        offer.cancel()
+    if band.helper is not None and not band.helper.idle():
+        band.helper.abandon()
 
 
 #: Per worker process: the contexts of the config it planned last, by patch (FCL objects

@@ -410,8 +410,8 @@ def test_a_motion_that_fails_its_confirmation_withdraws_its_goto_offer(tmp_path,
 
 
 def test_a_failing_one_pass_run_stops_its_helper(tmp_path, monkeypatch):
-    """A pass whose loop does not converge raises; its run kills the helper's worker
-    (abandon) instead of waiting for the certificates it began, and leaves no offer."""
+    """A pass whose loop does not converge raises; the helper's worker is killed (abandon,
+    once) instead of waited for with the certificates it began, and no offer is left."""
     from camkit.errors import InfeasibleError
     from camkit.verify import helper as hmod
 
@@ -430,7 +430,9 @@ def test_a_failing_one_pass_run_stops_its_helper(tmp_path, monkeypatch):
            "output": {"dir": str(tmp_path / "out")}}
     with pytest.raises(InfeasibleError, match="did not converge"):
         camkit.run(cfg, write=False)
-    assert len(helpers) == 1 and helpers[0].broken and not helpers[0]._offers
+    # stopped when the pass failed with its certificate running, and by the run
+    assert helpers and all(h is helpers[0] for h in helpers)
+    assert helpers[0].broken and helpers[0].pid is None and not helpers[0]._offers
 
 
 @pytest.mark.parametrize("verification", ["sampled", "certified"])

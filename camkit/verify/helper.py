@@ -16,7 +16,7 @@ does not inherit the scenes' memory) and does three things for the pass:
   confirmed, are taken by the worker as soon as the certificate leaves it idle (with a
   copy of the pass's band, whose FCL objects it builds itself), else done here when they
   are due (its pose checks and its fitness apart, so that this process takes the one
-  the worker has not when it is free); a GOTO path's fitness beside its pose checks.
+  the worker has not when it is free).
 
 Results do not depend on the split: each pose's figures are computed from that pose
 alone (per-point seeds and Newton iterations, blocks of whole poses; a k-d tree ball and
@@ -38,7 +38,7 @@ import threading
 from concurrent.futures import Executor, Future, wait
 from concurrent.futures.process import BrokenProcessPool
 
-__all__ = ["Helper", "Offer", "SPLIT_MIN_POSES", "SPLIT_SHARE"]
+__all__ = ["Helper", "Offer", "Here", "SPLIT_MIN_POSES", "SPLIT_SHARE"]
 
 #: Batches of fewer poses are checked in this process (below it the worker's round trip,
 #: about 1 ms, is a large part of the saving).
@@ -124,8 +124,8 @@ class Helper:
         offer = self._offers.pop(0)
         try:
             offer._future = self._submit(offer.fn, offer.args)
-        except Exception:  # noqa: BLE001 - a broken pool: the offer is done here when due
-            return False
+        except Exception:  # noqa: BLE001, S110 - a broken pool: the offer is done here when due
+            pass
         return False
 
     def offer(self, fn, *args, here=None) -> Offer:
@@ -166,9 +166,10 @@ class Helper:
         at once."""
         with self._lock:
             self._break()
-        if self.pid is not None:
+            pid, self.pid = self.pid, None  # killed once: the id may be reused after
+        if pid is not None:
             try:
-                os.kill(self.pid, signal.SIGKILL)
+                os.kill(pid, signal.SIGKILL)
             except OSError:  # already gone
                 pass
 
@@ -269,3 +270,19 @@ def _call_part(token: int, obj, method: str, per_pose: dict, fixed: dict):
     if obj is not None:
         _WORKER_OBJECTS[token] = obj
     return getattr(_WORKER_OBJECTS[token], method)(**per_pose, **fixed)
+
+
+class Here:
+    """Work done here when its result is asked for: what an :class:`Offer` is without a
+    helper (``taken`` False, ``cancel`` nothing to withdraw)."""
+
+    taken = False
+
+    def __init__(self, work):
+        self.work = work
+
+    def result(self):
+        return self.work()
+
+    def cancel(self):
+        pass

@@ -24,6 +24,7 @@ import numpy as np
 
 from camkit.motion.linear import interpolate_tip_axis, pose_matrices
 from camkit.verify.fitness import sampled_deviation, swept_deviation
+from camkit.verify.helper import Here
 from camkit.verify.interference import PoseChecks
 
 if TYPE_CHECKING:  # the verifier calls these functions with itself
@@ -418,7 +419,7 @@ def begin_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, samples
         fitness needs, cheaper than whole matrices); default: read from ``pose_at``.
         Given, it must pickle (a method of a value such as :class:`PolyLine`): the
         fitness is then offered to the verifier's helper process, beside the pose checks
-        (:meth:`Verifier.begin`).
+        (:meth:`Verifier.begin`; with ``offer_poses`` those too, :meth:`Verifier.offer`).
     offer_poses : bool
         Offer the pose checks to the helper process too (:meth:`Verifier.offer`;
         ``pose_at`` must then pickle): for a check begun before it is due.
@@ -444,7 +445,7 @@ def begin_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, samples
             return m[..., :3, 3], m[..., :3, 2]
     # the pose checks (the larger part) offered first, so that the worker takes them first
     poses = (verifier.offer("check_poses", pose_at, s, limits) if offer_poses
-             else _Now(lambda: check_poses(verifier, pose_at, s, limits)))
+             else Here(lambda: check_poses(verifier, pose_at, s, limits)))
     fitness = verifier.begin(sampled_deviation, tip_axis_at, dense, radius + rim_grow, pts,
                              normals, here=here)
     return PathCheck(poses, fitness, w, limits)
@@ -475,21 +476,6 @@ class PathCheck:
         """Withdraw both parts where the worker has not taken them."""
         self.poses.cancel()
         self.fitness.cancel()
-
-
-class _Now:
-    """Work done here when its result is asked for."""
-
-    taken = False
-
-    def __init__(self, work):
-        self.work = work
-
-    def result(self):
-        return self.work()
-
-    def cancel(self):
-        pass
 
 
 def confirm(verifier: Verifier, motion, curve, check: MotionCheck, x) -> MotionCheck:

@@ -33,7 +33,7 @@ from camkit.options import OPERATION_DEFAULTS
 from camkit.toolpath.frames import PassCurve, cutter_poses, local_frames, tool_side_sign
 from camkit.verify import motion_check as mc
 from camkit.verify.distance import SurfaceDistance
-from camkit.verify.helper import Helper
+from camkit.verify.helper import Helper, Here
 from camkit.verify.interference import InterferenceChecker, PoseChecks
 from camkit.verify.motion_check import Limits, MotionCheck
 from camkit.verify.obstacles import Obstacles
@@ -160,7 +160,7 @@ class Verifier:
         ``result()`` returns it. For numpy-only work whose inputs pickle (a poly-line's
         fitness)."""
         if self.helper is None or here:
-            return _Here(lambda: fn(*args))
+            return Here(lambda: fn(*args))
         return self.helper.offer(fn, *args)
 
     def offer(self, method: str, *args):
@@ -176,7 +176,7 @@ class Verifier:
         faces = len(self.scene.gouge_faces) + (0 if self.obstacles is None
                                                else len(self.obstacles.faces))
         if self.helper is None or faces > OFFER_MAX_FACES:
-            return _Here(here)
+            return Here(here)
         return self.helper.offer(_call_method, replace(self, helper=None), method, args,
                                  here=here)
 
@@ -328,21 +328,6 @@ class Verifier:
         midpoints); see :func:`camkit.verify.motion_check.confirm`."""
         x = machine_samples(motion, self.cutter.radius, tolerance)
         return mc.confirm(self, motion, curve, check, x)
-
-
-class _Here:
-    """Work done here when its result is due (:meth:`Verifier.offer` without a helper)."""
-
-    taken = False
-
-    def __init__(self, work):
-        self.work = work
-
-    def result(self):
-        return self.work()
-
-    def cancel(self):
-        pass
 
 
 def _call_method(verifier: Verifier, method: str, args):
