@@ -605,10 +605,8 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
         raise
     times["plan"] += time.perf_counter() - t
     t = time.perf_counter()
-    if not (early and early[0][0] is res.motion):
-        for *_, offer in early:
-            offer.cancel()
-        early[:] = [goto_path(res.motion, res.check)]
+    if not (early and early[0][0] is res.motion):  # not begun (no helper, or a poly-line)
+        ahead(res.motion, res.check)
     _, x, tips, axes, offer = early[0]
     ends = _pass_ends(ctx, res, tips, axes)  # meanwhile the helper may check the GOTO path
     apt_check = offer.result()
@@ -631,7 +629,7 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
         try:
             cert = res.certificate.result()
         except Exception:  # noqa: BLE001 - the worker failed: here (or the same error)
-            cert = replace(band, helper=None).certify(res.motion)
+            cert = band.certify(res.motion)
         res = replace(res, certificate=cert)
         _say(progress, f"pass {curve.label}: " + certificate_line(res.certificate))
     times["post"] += time.perf_counter() - t

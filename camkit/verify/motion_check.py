@@ -453,7 +453,8 @@ def begin_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, samples
 
 @dataclass(frozen=True, eq=False)
 class PathCheck:
-    """A machine path's check in two parts, each perhaps begun in the verifier's helper
+    """A machine path's check in two parts (an :class:`~camkit.verify.helper.Offer` or a
+    :class:`~camkit.verify.helper.Here` each), each perhaps begun in the verifier's helper
     process (:meth:`Verifier.offer`, :meth:`Verifier.begin`): its pose checks
     (``poses.result()``: ``x, checks, hull_flags`` of :func:`check_poses`) and its
     fitness (``fitness.result()``: the heights at ``w``)."""
@@ -466,7 +467,7 @@ class PathCheck:
     def result(self) -> MotionCheck:
         """The path's check. Parts the worker has not taken are done here first, then
         the worker's waited for."""
-        parts = sorted((self.poses, self.fitness), key=lambda o: getattr(o, "taken", False))
+        parts = sorted((self.poses, self.fitness), key=lambda o: o.taken)
         got = {id(o): o.result() for o in parts}
         x, checks, flags = got[id(self.poses)]
         return MotionCheck(x, checks, self.w, got[id(self.fitness)],
