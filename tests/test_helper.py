@@ -358,3 +358,116 @@ def test_a_path_check_does_what_the_worker_has_not_taken_first():
                           lim).result()
         assert order == (["fitness", "poses"] if poses_taken else ["poses", "fitness"])
         assert check.hull_flags == 3 and check.ok
+
+
+class _Recording:
+    """An executor that records what it is given (function and arguments) and hands it
+    to a real pool."""
+
+    def __init__(self, pool):
+        self.pool, self.calls = pool, []
+
+    def submit(self, fn, *args):
+        self.calls.append((fn, args))
+        return self.pool.submit(fn, *args)
+
+
+def _held_state():
+    """In the worker: what the verifier it holds has built (its gouge BVH's seeds, and
+    whether both BVHs exist)."""
+    (held,) = hmod._WORKER_HELD.values()
+    s = held.scene
+    return s._cover[0].data.copy(), s._gouge is not None, s._clear is not None
+
+
+def test_a_lent_verifier_is_sent_once_readied_and_answers_the_same(holder_band):
+    """A pass's band lent to the worker (Verifier.lend) arrives with its gouge BVH built
+    from this process's seeds and its clearance BVH; the offers on it then send a token
+    only, and answer as the band does here, bit for bit. A second band lent replaces the
+    first, whose offers then carry their own copy again."""
+    import pickle
+    from dataclasses import replace
+
+    from camkit.verify import verifier as vmod
+
+    v = pickle.loads(pickle.dumps(holder_band))  # a band of its own: its cover built here
+    m = _poses(v, 40, seed=6)
+    tips, axes = m[:, :3, 3], m[:, :3, 2]
+    args = (tips, axes, PassCurve(v.surface, "v", 0.4, v.side), 2, 200)
+    v.scene.swept_bottom_gouges(m[:-1], m[1:], R)  # as a pass's first motion builds it
+    alone = v.verify_polyline(*args)
+    with ProcessPoolExecutor(max_workers=1) as pool:
+        rec = _Recording(pool)
+        helper = Helper(rec)
+        hv = replace(v, helper=helper)
+        hv.lend()
+        hv.lend()  # once per verifier
+        assert len(rec.calls) == 1
+        fn, (token, copy, method, _) = rec.calls[0]
+        assert fn is hmod.call_held and copy is not None and method == "prepare"
+        seeds, gouge_built, clear_built = pool.submit(_held_state).result()
+        np.testing.assert_array_equal(seeds, v.scene._cover[0].data)
+        assert gouge_built and clear_built
+        for _ in range(2):
+            offer = hv.offer("verify_polyline", *args)
+            assert offer.taken  # the worker is idle
+            fn, (tok, obj, method, _) = rec.calls[-1]
+            got = offer.result()
+            assert fn is hmod.call_held and tok == token and obj is None
+            for f in ("x", "fit_w", "fit_h"):
+                np.testing.assert_array_equal(getattr(got, f), getattr(alone, f), err_msg=f)
+            _same(got.checks, alone.checks)
+            assert got.hull_flags == alone.hull_flags
+        other = replace(v, helper=helper)
+        other.lend()
+        assert rec.calls[-1][1][1] is not None  # a new object: sent with its task
+        pool.submit(_held_state).result()  # readied: the worker is idle again
+        offer = hv.offer("verify_polyline", *args)
+        assert offer.taken and rec.calls[-1][0] is vmod._call_method  # with its own copy
+        _same(offer.result().checks, alone.checks)
+        offer = other.offer("verify_polyline", *args)
+        assert offer.taken and rec.calls[-1][0] is hmod.call_held and rec.calls[-1][1][1] is None
+        _same(offer.result().checks, alone.checks)
+
+
+def test_an_offer_whose_held_object_the_worker_lacks_is_done_here(holder_band):
+    """Should the worker not hold what an offer names (it is never sent twice), the task
+    fails there and the offer is computed here: the same check."""
+    from dataclasses import replace
+
+    v = holder_band
+    m = _poses(v, 20, seed=8)
+    args = (m[:, :3, 3], m[:, :3, 2], PassCurve(v.surface, "v", 0.4, v.side), 2, 100)
+    alone = v.verify_polyline(*args)
+    with ProcessPoolExecutor(max_workers=1) as pool:
+        helper = Helper(pool)
+        hv = replace(v, helper=helper)
+        with helper._lock:  # held, and believed sent, but never given to the worker
+            helper._held = (12345, hv, replace(hv, helper=None))
+            helper._held_sent = 12345
+        offer = hv.offer("verify_polyline", *args)
+        assert offer._future is not None
+        assert isinstance(offer._future.exception(timeout=60), KeyError)
+        _same(offer.result().checks, alone.checks)
+
+
+def test_a_scene_prepared_from_anothers_cover_does_not_rebuild_it(holder_band):
+    """A copy prepared with a scene's cover (CollisionScene.prepare) holds the same seeds
+    and keeps its BVH for the segments that built the original's: the same answers."""
+    import pickle
+
+    v = holder_band
+    m = _poses(v, 60, seed=4)
+    scene = pickle.loads(pickle.dumps(v.scene))
+    assert scene.cover() is None
+    g0 = scene.swept_bottom_gouges(m[:-1], m[1:], R)
+    copy = pickle.loads(pickle.dumps(scene))
+    copy.prepare(scene.cover())
+    built = copy._cover
+    np.testing.assert_array_equal(copy.cover()[0], scene.cover()[0])
+    assert copy.cover()[1] == R and copy._gouge is not None and copy._clear is not None
+    np.testing.assert_array_equal(copy.swept_bottom_gouges(m[:-1], m[1:], R), g0)
+    assert copy._cover is built  # not rebuilt
+    empty = pickle.loads(pickle.dumps(scene))
+    empty.prepare(None)  # nothing to copy: the clearance BVH only
+    assert empty._gouge is None and empty._cover is None and empty._clear is not None
