@@ -382,12 +382,11 @@ def test_a_motion_that_fails_its_confirmation_withdraws_its_goto_offer(tmp_path,
 
     listed = []  # at each new GOTO offer: the earlier ones still on offer
 
-    def offer(self, fn, *args, here=None, held=None):
-        goto = fn is vmod._call_method or (fn is hmod.call_held and args[0] != "prepare")
-        if goto:
+    def offer(self, fn, *args, here=None):
+        if fn is vmod._call_method:
             listed.append([o for o in offers if o in self._offers])
-        o = real_offer(self, fn, *args, here=here, held=held)
-        if goto:
+        o = real_offer(self, fn, *args, here=here)
+        if fn is vmod._call_method:
             offers.append(o)
         return o
 

@@ -16,10 +16,7 @@ does not inherit the scenes' memory) and does three things for the pass:
   confirmed, are taken by the worker as soon as the certificate leaves it idle (with a
   copy of the pass's band, whose FCL objects it builds itself), else done here when they
   are due (its pose checks and its fitness apart, so that this process takes the one
-  the worker has not when it is free). The band's copy is sent ahead (:meth:`hold`), as
-  soon as the pass's first motion has been checked, and readied there while the worker
-  would otherwise idle: its BVHs are then built when the GOTO path's checks arrive, and
-  the copy is not sent again.
+  the worker has not when it is free).
 
 Results do not depend on the split: each pose's figures are computed from that pose
 alone (per-point seeds and Newton iterations, blocks of whole poses; a k-d tree ball and
@@ -41,7 +38,7 @@ import threading
 from concurrent.futures import Executor, Future, wait
 from concurrent.futures.process import BrokenProcessPool
 
-__all__ = ["Helper", "Offer", "Here", "SPLIT_MIN_POSES", "SPLIT_SHARE", "call_held"]
+__all__ = ["Helper", "Offer", "Here", "SPLIT_MIN_POSES", "SPLIT_SHARE"]
 
 #: Batches of fewer poses are checked in this process (below it the worker's round trip,
 #: about 1 ms, is a large part of the saving).
@@ -52,9 +49,6 @@ SPLIT_SHARE = 0.5
 #: In the worker: the objects it was sent, by token (a checker and the surface samples of
 #: each context of the run: few).
 _WORKER_OBJECTS: dict = {}
-#: In the worker: the object it holds for offers (:meth:`Helper.hold`), by token; one at
-#: a time (a pass's band: the next one replaces it).
-_WORKER_HELD: dict = {}
 
 
 class Helper:
@@ -82,10 +76,6 @@ class Helper:
         self._tokens: dict[int, tuple[int, object]] = {}
         self._count = itertools.count()
         self._offers: list[Offer] = []
-        #: ``(token, key, obj)`` of the object the worker is to hold for offers (:meth:`hold`)
-        self._held: tuple | None = None
-        #: the token of the held object last sent with a task: what the worker holds
-        self._held_sent: int | None = None
         self._watcher: threading.Thread | None = None
         self._lock = threading.Lock()  # the offers' watcher thread shares the lists
 
@@ -132,19 +122,13 @@ class Helper:
         if self._pending or not self._offers:
             return not self._pending
         offer = self._offers.pop(0)
-        args = offer.args
-        if offer.held is not None:  # the object goes with the first task that needs it
-            token, obj = offer.held
-            args = (token, None if token == self._held_sent else obj, *args)
         try:
-            offer._future = self._submit(offer.fn, args)
+            offer._future = self._submit(offer.fn, offer.args)
         except Exception:  # noqa: BLE001, S110 - a broken pool: the offer is done here when due
-            return False
-        if offer.held is not None:
-            self._held_sent = offer.held[0]
+            pass
         return False
 
-    def offer(self, fn, *args, here=None, held=None) -> Offer:
+    def offer(self, fn, *args, here=None) -> Offer:
         """``fn(*args)`` for whichever process is free first: the worker, as soon as it is
         idle (one watcher thread waits for that), or this one, when :meth:`Offer.result`
         is called before the worker took it (then ``here()`` if given: the same work
@@ -152,12 +136,8 @@ class Helper:
         worker). ``fn`` and ``args`` must pickle; the result is the same either way.
 
         Work the worker has taken runs to its end even if withdrawn (:meth:`Offer.cancel`),
-        its result ignored: until then the worker takes nothing else.
-
-        ``held``: ``(token, obj)`` of :meth:`held`; ``fn`` is then called as
-        ``fn(token, obj, *args)``, ``obj`` None where the worker holds it already
-        (:func:`call_held` is such a function)."""
-        offer = Offer(self, fn, args, here, held)
+        its result ignored: until then the worker takes nothing else."""
+        offer = Offer(self, fn, args, here)
         with self._lock:
             if self.broken:
                 return offer
@@ -179,22 +159,6 @@ class Helper:
                 pending = list(self._pending)
             wait(pending)
             self.idle()
-
-    def hold(self, key, make, method: str, *args) -> None:
-        """Send the worker an object to hold for the offers made for ``key`` (:meth:`held`):
-        ``make()``, with ``make().method(*args)`` run there on arrival (work that readies
-        it, such as building its BVHs), offered now (:meth:`offer`), so taken as soon as
-        the worker is idle. Once per key; a new key's object replaces the old one."""
-        with self._lock:
-            if self.broken or (self._held is not None and self._held[1] is key):
-                return
-            self._held = (next(self._count), key, make())
-        self.offer(call_held, method, args, here=lambda: None, held=self.held(key))
-
-    def held(self, key) -> tuple | None:
-        """``(token, obj)`` of the object held for ``key`` (:meth:`hold`), None if none."""
-        h = self._held
-        return None if h is None or h[1] is not key else (h[0], h[2])
 
     def abandon(self):
         """A run that fails stops its worker (SIGKILL, with :attr:`pid`) rather than wait
@@ -266,8 +230,8 @@ class Offer:
     """Work offered by :meth:`Helper.offer`: taken by the worker, or done here when its
     result is due first."""
 
-    def __init__(self, helper: Helper, fn, args, here=None, held=None):
-        self.helper, self.fn, self.args, self.held = helper, fn, args, held
+    def __init__(self, helper: Helper, fn, args, here=None):
+        self.helper, self.fn, self.args = helper, fn, args
         self.here = here if here is not None else (lambda: fn(*args))
         self._future: Future | None = None
 
@@ -306,17 +270,6 @@ def _call_part(token: int, obj, method: str, per_pose: dict, fixed: dict):
     if obj is not None:
         _WORKER_OBJECTS[token] = obj
     return getattr(_WORKER_OBJECTS[token], method)(**per_pose, **fixed)
-
-
-def call_held(token: int, obj, method: str, args):
-    """In the worker: ``getattr(held, method)(*args)`` on the object held under ``token``
-    (:meth:`Helper.hold`); ``obj``, when not None, is that object, replacing the one held
-    before. The worker takes its tasks in order, so the object arrives with the first
-    task given it under its token (a ``KeyError`` otherwise, and the work is done here)."""
-    if obj is not None:
-        _WORKER_HELD.clear()
-        _WORKER_HELD[token] = obj
-    return getattr(_WORKER_HELD[token], method)(*args)
 
 
 class Here:

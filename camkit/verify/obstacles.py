@@ -139,10 +139,6 @@ class Obstacles:
         (as :meth:`CollisionScene.__reduce__`)."""
         return Obstacles, (self.names, self.vertices, self.faces, self.owner, self.closed)
 
-    def prepare(self) -> None:
-        """Build the BVH now, before a check needs it (:meth:`Verifier.prepare`)."""
-        self._target()
-
     def _target(self) -> fcl.CollisionObject:
         if self._bvh is None:
             object.__setattr__(self, "_bvh", _bvh(self.vertices, self.faces))

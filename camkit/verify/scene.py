@@ -401,26 +401,6 @@ class CollisionScene:
             if not far.any():
                 return self._gouge
             pts = np.concatenate([seeds.data, pts[far]])
-        return self._build_cover(pts, radius)
-
-    def cover(self) -> tuple[np.ndarray, float] | None:
-        """The seeds ``(k, 3)`` and the radius of the gouge BVH built so far (None: none
-        built yet), for a copy in another process to build the same one
-        (:meth:`prepare`)."""
-        return None if self._cover is None else (np.asarray(self._cover[0].data), self._cover[1])
-
-    def prepare(self, cover: tuple[np.ndarray, float] | None) -> None:
-        """Build the FCL objects now, before a check needs them: the gouge BVH of the
-        seeds and radius ``cover`` (:meth:`cover` of the scene this one is a copy of: the
-        same faces, so the same BVH) and the clearance BVH. For the helper's copy of a
-        pass's band, while it would otherwise idle (:meth:`Verifier.prepare`)."""
-        if cover is not None and self.has_gouge_mesh:
-            self._build_cover(np.asarray(cover[0], dtype=float), float(cover[1]))
-        self._clear_bvh()
-
-    def _build_cover(self, pts, radius) -> fcl.CollisionObject | None:
-        """The gouge BVH of the faces within ``GOUGE_BVH_REACH * radius`` of the seeds
-        ``pts (k, 3)`` (:meth:`_gouge_target`), replacing the old one."""
         tree = point_tree(pts)
         faces = self.gouge_faces[faces_near(self.gouge_vertices, self.gouge_faces, tree,
                                             GOUGE_BVH_REACH * radius)]

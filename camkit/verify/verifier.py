@@ -33,7 +33,7 @@ from camkit.options import OPERATION_DEFAULTS
 from camkit.toolpath.frames import PassCurve, cutter_poses, local_frames, tool_side_sign
 from camkit.verify import motion_check as mc
 from camkit.verify.distance import SurfaceDistance
-from camkit.verify.helper import Helper, Here, call_held
+from camkit.verify.helper import Helper, Here
 from camkit.verify.interference import InterferenceChecker, PoseChecks
 from camkit.verify.motion_check import Limits, MotionCheck
 from camkit.verify.obstacles import Obstacles
@@ -167,46 +167,18 @@ class Verifier:
         """``getattr(self, method)(*args)`` for whichever process is free first
         (:meth:`Helper.offer`): an object whose ``result()`` returns it. The worker gets
         this verifier without its helper, its scene and obstacles building their own FCL
-        objects there (the same answers); sent ahead and readied if it was lent
-        (:meth:`lend`), else with the offer; done here (when the result is due first, or
+        objects there (the same answers); done here (when the result is due first, or
         without a helper) it is this verifier's, which may split its batches with the
         worker. For a whole check that may begin before it is due: a GOTO path's,
         offered while the motion it samples is confirmed. A scene and obstacles of more
         than ``OFFER_MAX_FACES`` faces stay here (memory)."""
         here = lambda: getattr(self, method)(*args)  # noqa: E731
-        if not self._lends():
-            return Here(here)
-        held = self.helper.held(self)
-        if held is not None:  # the worker has (or will have) this verifier's copy, readied
-            return self.helper.offer(call_held, method, args, here=here, held=held)
-        return self.helper.offer(_call_method, replace(self, helper=None), method, args,
-                                 here=here)
-
-    def _lends(self) -> bool:
-        """Whether work on this verifier may be offered to the helper: there is one, and
-        the scene and obstacles have at most ``OFFER_MAX_FACES`` faces (memory)."""
         faces = len(self.scene.gouge_faces) + (0 if self.obstacles is None
                                                else len(self.obstacles.faces))
-        return self.helper is not None and faces <= OFFER_MAX_FACES
-
-    def lend(self) -> None:
-        """Send the helper a copy of this verifier (without its helper) to hold for the
-        work offered on it later (:meth:`offer`), readied there while the worker would
-        otherwise idle (:meth:`prepare`, with the gouge BVH's seeds as this scene has
-        them now): the checks of the pass's GOTO path then find its BVHs built. Once per
-        verifier; nothing without a helper or for a scene too large to offer."""
-        if self._lends():
-            self.helper.hold(self, lambda: replace(self, helper=None), "prepare",
-                             self.scene.cover())
-
-    def prepare(self, cover) -> None:
-        """In the helper process, on this copy's arrival (:meth:`lend`): build the scene's
-        gouge BVH from the seeds and radius ``cover`` (:meth:`CollisionScene.cover`),
-        its clearance BVH and the obstacles' BVH, which its checks would otherwise build
-        on first use. The answers are the same either way."""
-        self.scene.prepare(cover)
-        if self.obstacles is not None:
-            self.obstacles.prepare()
+        if self.helper is None or faces > OFFER_MAX_FACES:
+            return Here(here)
+        return self.helper.offer(_call_method, replace(self, helper=None), method, args,
+                                 here=here)
 
     def intrusion(self, matrices, shank) -> PoseChecks:
         """How deep the scene's surface points lie inside the cutter at poses
@@ -292,10 +264,8 @@ class Verifier:
         """Check a rational motion of one pass along its whole length
         (:func:`camkit.verify.motion_check.verify_motion`; ``ahead(motion, check)`` once
         its samples pass)."""
-        check = mc.verify_motion(self, motion, curve, w_knots, limits or self.limits,
-                                 samples_per_segment, ahead)
-        self.lend()  # the gouge BVH's seeds are known now; the GOTO path's checks follow
-        return check
+        return mc.verify_motion(self, motion, curve, w_knots, limits or self.limits,
+                                samples_per_segment, ahead)
 
     def verify_polyline(self, tips, axes, curve: PassCurve, samples_per_move: int,
                         fitness_samples: int, limits: Limits | None = None,
