@@ -181,15 +181,34 @@ def material_left(points, normals, tips, axes, r, length):
     return np.min(np.where(hit, np.maximum(s_in, 0.0), np.inf), axis=0)
 
 
+#: Where the partials' cross product vanishes (a pole: a whole edge of the patch at one
+#: point), :func:`design_samples` takes the normal this fraction of the domain inside it.
+POLE_STEP = 1e-6
+
+
 def design_samples(surface, side, n=200, u_range=None, v_range=None):
-    """Dense grid points and tool-side normals of a surface ``(m, 3), (m, 3)``."""
+    """Dense grid points and tool-side normals of a surface ``(m, 3), (m, 3)``.
+
+    At a pole ``Su x Sv`` is zero; the normal there is the limit of the normals around it,
+    taken ``POLE_STEP`` of the domain toward its centre (a NaN normal would drop the point
+    from every check, and with it, through ``max``, the pose's whole overcut).
+    """
     (u0, u1), (v0, v1) = surface.domain
     u = np.linspace(*(u_range or (u0, u1)), n)
     v = np.linspace(*(v_range or (v0, v1)), n)
     g = surface.evaluate_grid(u, v, order=1)
-    nrm = np.cross(g.su, g.sv)
-    nrm = side * nrm / np.linalg.norm(nrm, axis=-1, keepdims=True)
-    return g.point.reshape(-1, 3), nrm.reshape(-1, 3)
+    nrm = np.cross(g.su, g.sv).reshape(-1, 3)
+    length = np.linalg.norm(nrm, axis=-1)
+    uu, vv = (a.ravel() for a in np.meshgrid(u, v, indexing="ij"))
+    for i in np.flatnonzero(~(length > 1e-12 * length.max())):
+        ui = uu[i] + POLE_STEP * (0.5 * (u0 + u1) - uu[i])
+        vi = vv[i] + POLE_STEP * (0.5 * (v0 + v1) - vv[i])
+        gi = surface.evaluate_grid(np.array([ui]), np.array([vi]), order=1)
+        nrm[i] = np.cross(gi.su, gi.sv).reshape(3)
+        length[i] = np.linalg.norm(nrm[i])
+    nrm = side * nrm / length[:, None]
+    assert np.isfinite(nrm).all(), "a design normal is undefined"
+    return g.point.reshape(-1, 3), nrm
 
 
 def motion_pose_function(path, pass_index=0):
