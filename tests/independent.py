@@ -168,6 +168,8 @@ def overcut(points, normals, tips, axes, r, length, reach=None, chunk=64):
         # into the material: ray P - s n; overcut = the inside length from s = 0
         _, s_out = ray_cylinder(o, -d, r, length)
         np.maximum.at(over, mi, s_out)
+    # a NaN would pass every `<=` check of a caller's max(): never let one through
+    assert not np.isnan(over).any(), "an overcut is undefined"
     return over
 
 
