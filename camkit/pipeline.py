@@ -589,9 +589,7 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
 
     early = []  # the GOTO path of the last motion whose samples passed
 
-    def ahead(motion, check):
-        for *_, offer in early:
-            offer.cancel()
+    def ahead(motion, check):  # plan_pass withdraws the offer if the motion is not the result
         early[:] = [goto_path(motion, check)]
         return early[0][-1]
     helped = band.helper is not None

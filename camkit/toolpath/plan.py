@@ -253,7 +253,8 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         (``check``: theirs), before those between them and its confirmation: work on the
         motion that may begin beside them (the pipeline offers the checks of its GOTO
         path to the helper process). It may return what it began, with a ``cancel()``
-        method, which is called if the motion then fails its checks.
+        method, which is called if the motion then fails its checks (or, with
+        ``verification: certified``, its certificate).
 
     Returns
     -------
@@ -288,8 +289,7 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         cls = cls.aligned()
         path = interpolation.build(cls, radius)
         begun = []  # a deferred certificate starts once the samples pass (the rest rarely fails)
-
-        started = []  # what ``ahead`` began: withdrawn if the motion fails later
+        started = []  # what ``ahead`` began: withdrawn unless the pass ends with this motion
 
         def early(p, c, b=begun, s=started):
             if deferred:
@@ -298,10 +298,6 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
                 s.append(ahead(p, c))
         check = interpolation.verify(path, curve, cls, verifier, settings.samples_per_segment,
                                      ahead=early if deferred or ahead is not None else None)
-        if not check.ok:
-            for work in started:
-                if work is not None:
-                    work.cancel()
         pf, ff = check.pose_fails, check.fit_fails
         rounds.append(Round(len(cls), check.max_gouge, check.max_deviation, check.collisions,
                             int(pf.sum()), int(ff.sum()), check.hull_flags))
@@ -324,6 +320,10 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         decided = (not settings.correct or
                    (check.ok and (settings.verification == "sampled" or certificate is None
                                   or certificate.certified)))
+        if not (check.ok and decided):  # a failed check, or a certificate that decides so
+            for work in started:
+                if work is not None:
+                    work.cancel()
         if decided:
             break
         if it == settings.max_iterations:
