@@ -385,7 +385,7 @@ def run_context(config: PipelineConfig, progress: bool = False,
                             op.max_iterations, op.samples_per_segment,
                             smooth=op.smooth_postures, verification=op.verification,
                             probe_blocked=op.on_infeasible == "skip")
-    interpolation = RationalInterpolation(op.end_condition, confirm_tolerance=apt_tol)
+    interpolation = RationalInterpolation(op.end_condition, goto_tolerance=apt_tol)
     return RunContext(config, verifier, settings, interpolation, apt_tol, patch)
 
 
@@ -576,8 +576,9 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
     apt_limits = Limits(deviation=op.pass_tolerance, gouge=op.gouge_tolerance)
 
     def goto_path(motion, check):
-        """The motion's GOTOs and their path's checks (an offer: with a helper, begun there
-        once it is idle, beside the motion's confirmation; else done when due)."""
+        """The motion's GOTOs and their path's checks, begun: its fitness offered to the
+        helper (taken once it is idle, beside the motion's checks between samples), its
+        pose checks done here when due."""
         x = machine_samples(motion, band.cutter.radius, ctx.apt_tol)
         tips, axes = motion.tip_axis(x)
         axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
@@ -606,7 +607,7 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
     if not (early and early[0][0] is res.motion):  # not begun (no helper, or a poly-line)
         ahead(res.motion, res.check)
     _, x, tips, axes, offer = early[0]
-    ends = _pass_ends(ctx, res, tips, axes)  # meanwhile the helper may check the GOTO path
+    ends = _pass_ends(ctx, res, tips, axes)  # meanwhile the helper may measure the GOTO fitness
     apt_check = offer.result()
     if not apt_check.ok:
         _drop_begun(band, early)

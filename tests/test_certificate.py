@@ -308,7 +308,7 @@ def _saddle_config(tmp_path, verification):
 
 def test_a_helper_process_computes_the_same_certificate(tmp_path):
     """With a second worker a one-pass run computes the certificate in a helper process
-    (begun before the confirmation) while it checks the machine's path, and half of the
+    (begun before the checks between samples) while it checks the machine's path, and half of the
     larger batches of exact checks before that: the same certificate, figures and outputs
     as in this process."""
     out = []
@@ -324,10 +324,9 @@ def test_a_helper_process_computes_the_same_certificate(tmp_path):
 
 
 def test_the_goto_path_checked_by_the_helper_gives_the_same_run(tmp_path, monkeypatch):
-    """The GOTO path's checks (its pose checks and its fitness, offered apart), offered to
-    the helper once the motion's samples pass and taken by it when the certificate is
-    done (here always: the results wait for that), give the same figures and outputs as
-    in this process."""
+    """The GOTO path's fitness, offered to the helper once the motion's samples pass and
+    taken by it when the certificate is done (here always: the result waits for that),
+    gives the same figures and outputs as in this process."""
     import time
 
     from camkit.verify import helper as hmod
@@ -352,41 +351,42 @@ def test_the_goto_path_checked_by_the_helper_gives_the_same_run(tmp_path, monkey
         passes = json.loads(json.dumps(res.summary["passes"]))
         passes[0]["certificate"].pop("seconds")
         out.append(passes)
-    assert len(taken) == 2 and all(taken) and out[0] == out[1]  # its pose checks, its fitness
+    assert taken == [True] and out[0] == out[1]  # its fitness
 
 
-def test_a_motion_that_fails_its_confirmation_withdraws_its_goto_offer(tmp_path, monkeypatch):
-    """The first motion whose samples pass fails its confirmation (forced): the GOTO
-    check offered for it is withdrawn (the worker never takes it, or its result is
-    ignored), and the run ends as in this process."""
+def test_a_motion_that_fails_between_its_samples_withdraws_its_goto_offer(tmp_path, monkeypatch):
+    """The first motion whose samples pass fails between them (forced): the GOTO fitness
+    offered for it is withdrawn (the worker never takes it, or its result is ignored),
+    and the run ends as in this process."""
     from dataclasses import replace
 
+    from camkit.verify import fitness as fmod
     from camkit.verify import helper as hmod
-    from camkit.verify import verifier as vmod
+    from camkit.verify import motion_check as mc
 
-    real_confirm = vmod.Verifier.confirm
+    real_check = mc.check_poses
     state = {"failed": 0}
 
-    def confirm(self, motion, curve, check, tol):
-        out = real_confirm(self, motion, curve, check, tol)
-        if state["failed"] == 0:  # once: a gouge at one pose
+    def check_poses(verifier, pose_at, x, limits, prove_clear=False, between=True, known=None):
+        x, checks, flags = real_check(verifier, pose_at, x, limits, prove_clear, between, known)
+        if known is not None and state["failed"] == 0:  # once, between samples: a gouge
             state["failed"] = 1
-            g = out.checks.gouge.copy()
+            g = checks.gouge.copy()
             g[len(g) // 2] = 1.0
-            out = replace(out, checks=replace(out.checks, gouge=g))
-        return out
+            checks = replace(checks, gouge=g)
+        return x, checks, flags
 
-    monkeypatch.setattr(vmod.Verifier, "confirm", confirm)
+    monkeypatch.setattr(mc, "check_poses", check_poses)
     offers, helpers = [], []
     real_offer, real_init = hmod.Helper.offer, hmod.Helper.__init__
 
     listed = []  # at each new GOTO offer: the earlier ones still on offer
 
-    def offer(self, fn, *args, here=None):
-        if fn is vmod._call_method:
+    def offer(self, fn, *args):
+        if fn is fmod.sampled_deviation:
             listed.append([o for o in offers if o in self._offers])
-        o = real_offer(self, fn, *args, here=here)
-        if fn is vmod._call_method:
+        o = real_offer(self, fn, *args)
+        if fn is fmod.sampled_deviation:
             offers.append(o)
         return o
 

@@ -165,115 +165,36 @@ def test_a_polylines_fitness_in_the_worker_is_the_same(verifier):
     _same(both.checks, alone.checks)
 
 
-def _box_obstacle(lo, hi):
-    import trimesh
-
-    from camkit.verify.obstacles import Obstacles
-
-    box = trimesh.creation.box(bounds=[lo, hi])
-    return Obstacles(("box",), np.asarray(box.vertices, float), np.asarray(box.faces),
-                     np.zeros(len(box.faces), int), (True,))
-
-
-@pytest.fixture(scope="module")
-def holder_band():
-    """A pass band of the saddle, the cutter with a holder, a box in reach of the tool."""
-    from camkit.cutter import Holder
-
-    s = surface_from_dict(surfaces.saddle())
-    v = build_verifier(s, FlatEndCutter(R, L, Holder(0.5, 1.0, 0.5)), Limits(0.01, 0.001),
-                       "+normal", _box_obstacle([0.15, 0.0, 1.5], [0.6, 0.4, 2.5]))
-    return v.for_pass(PassCurve(s, "v", 0.4, v.side))
-
-
-def test_a_scene_and_obstacles_pickle_without_fcl_and_answer_the_same(holder_band):
-    """Pickled as their meshes, the receiving side builds its own BVHs: the same swept,
-    pose and obstacle answers."""
-    import pickle
-
-    v = holder_band
-    m = _poses(v, 60, seed=5)
-    c = v.cutter
-    scene, obst = pickle.loads(pickle.dumps(v.scene)), pickle.loads(pickle.dumps(v.obstacles))
-    assert scene._gouge is None and scene._clear is None and obst._bvh is None
-    grown = pickle.loads(pickle.dumps(v.scene))  # its gouge BVH grown by other segments first
-    grown.swept_bottom_gouges(m[-1:20:-1], m[-2:19:-1], R)
-    for a, b in ((v.scene, scene), (v.scene, scene), (v.scene, grown)):  # fresh, built, grown
-        g0, g1 = a.swept_bottom_gouges(m[:-1], m[1:], R), b.swept_bottom_gouges(m[:-1], m[1:], R)
-        assert g0.any() and not g0.all()
-        np.testing.assert_array_equal(g0, g1)
-        z0 = v.checker.side_z_min
-        np.testing.assert_array_equal(a.swept_shank_hits(m[:-1], m[1:], R, z0, L, c.holder),
-                                      b.swept_shank_hits(m[:-1], m[1:], R, z0, L, c.holder))
-    d0, d1 = v.obstacles.depth(m, c, 0.0)[0], obst.depth(m, c, 0.0)[0]
-    assert d0.max() > 0
-    np.testing.assert_array_equal(d0, d1)
-
-
-def test_an_offer_taken_by_the_worker_gives_the_same_check(holder_band):
-    """A GOTO path's whole check (FCL, exact, fitness) offered to an idle worker, which
-    builds its own BVHs of the scene and obstacles: the same check, bit for bit."""
-    from dataclasses import replace
-
-    v = holder_band
-    m = _poses(v, 40, seed=6)
-    tips, axes = m[:, :3, 3], m[:, :3, 2]
-    curve = PassCurve(v.surface, "v", 0.4, v.side)
-    args = (tips, axes, curve, 2, 200)
-    alone = v.verify_polyline(*args)
-    assert alone.checks.obstacle.max() > 0 and alone.hull_flags > 0
-    with ProcessPoolExecutor(max_workers=1) as pool:
-        offer = replace(v, helper=Helper(pool)).offer("verify_polyline", *args)
-        assert offer._future is not None  # idle: taken at once
-        got = offer.result()
-    for f in ("x", "fit_w", "fit_h"):
-        np.testing.assert_array_equal(getattr(got, f), getattr(alone, f), err_msg=f)
-    _same(got.checks, alone.checks)
-    assert got.hull_flags == alone.hull_flags
-
-
-def test_an_offer_is_taken_when_the_worker_is_free_or_done_here_when_due(holder_band):
+def test_an_offer_is_taken_when_the_worker_is_free_or_done_here_when_due(verifier):
     """Offered while the worker is busy: its result asked for at once is computed here
     (and the worker never gets it); asked for later, the worker took it as soon as it
-    was free. A withdrawn offer is never taken. Without a helper, or with a scene too
-    large to copy, the work is done here when due."""
+    was free. A withdrawn offer is never taken. Without a helper (``Verifier.begin``),
+    the work is done here when due."""
     import time
     from dataclasses import replace
 
-    from camkit.verify import verifier as vmod
-
-    v = holder_band
-    m = _poses(v, 20, seed=7)
-    args = (m[:, :3, 3], m[:, :3, 2], PassCurve(v.surface, "v", 0.4, v.side), 2, 100)
-    alone = v.verify_polyline(*args)
+    m = _poses(verifier, 20, seed=7)
+    side = np.ones(len(m), bool)
+    whole = verifier.checker.check(m, side_mask=side)
     with ProcessPoolExecutor(max_workers=1) as pool:
         helper = Helper(pool)
-        hv = replace(v, helper=helper)
         busy = helper.submit(time.sleep, 1.0)
-        here = hv.offer("verify_polyline", *args)
-        _same(here.result().checks, alone.checks)
+        here = helper.offer(verifier.checker.check, m, side)
+        _same(here.result(), whole)
         assert here._future is None
-        dropped = hv.offer("verify_polyline", *args)
+        dropped = helper.offer(verifier.checker.check, m, side)
         dropped.cancel()
-        later = hv.offer("verify_polyline", *args)
+        later = replace(verifier, helper=helper).begin(verifier.checker.check, m, side)
         busy.result()
         deadline = time.monotonic() + 30
         while later._future is None and time.monotonic() < deadline:
             time.sleep(0.01)
         assert later._future is not None and dropped._future is None
-        _same(later.result().checks, alone.checks)
+        _same(later.result(), whole)
         assert here._future is None and not helper._offers
-    vmod_max = vmod.OFFER_MAX_FACES
-    try:
-        vmod.OFFER_MAX_FACES = len(v.scene.gouge_faces) - 1
-        with ProcessPoolExecutor(max_workers=1) as pool:
-            helper = Helper(pool)
-            offer = replace(v, helper=helper).offer("verify_polyline", *args)
-            assert helper.idle() and not helper._offers  # never offered
-            _same(offer.result().checks, alone.checks)
-    finally:
-        vmod.OFFER_MAX_FACES = vmod_max
-    _same(v.offer("verify_polyline", *args).result().checks, alone.checks)
+    alone = verifier.begin(verifier.checker.check, m, side)
+    assert not alone.taken
+    _same(alone.result(), whole)
 
 
 def test_a_killed_worker_leaves_everything_to_this_process(verifier):
@@ -321,40 +242,24 @@ def test_abandon_kills_the_worker_instead_of_waiting_for_it():
         assert helper.broken and offer.result() == 7  # done here
 
 
-def test_an_offer_done_here_uses_its_own_route():
-    """Claimed before the worker took it, an offer runs ``here`` (the verifier that may
-    split with the worker), not the worker's copy of the call."""
-    import time
-
-    with ProcessPoolExecutor(max_workers=1) as pool:
-        helper = Helper(pool)
-        busy = helper.submit(time.sleep, 2.0)
-        offer = helper.offer(int, "1", here=lambda: 2)
-        assert offer.result() == 2 and offer._future is None
-        busy.result()
-
-
-def test_a_path_check_does_what_the_worker_has_not_taken_first():
-    """A GOTO path's check begun as two offers: the part the worker did not take is done
-    here before the worker's is waited for."""
+def test_a_path_check_does_its_pose_checks_before_it_waits_for_the_fitness():
+    """A GOTO path's check begun: its pose checks are done here first, then its fitness
+    is asked for (taken by the worker meanwhile, or done here)."""
     from camkit.verify.motion_check import PathCheck
 
     order = []
 
     class Part:
-        def __init__(self, name, taken, value):
-            self.name, self.taken, self.value = name, taken, value
+        taken = True
 
         def result(self):
-            order.append(self.name)
-            return self.value
+            order.append("fitness")
+            return np.zeros(4)
 
-    checks = PoseChecks.zeros(2)
-    lim = Limits(0.01, 0.001)
-    for poses_taken in (True, False):
-        order.clear()
-        check = PathCheck(Part("poses", poses_taken, (np.array([0.0, 1.0]), checks, 3)),
-                          Part("fitness", not poses_taken, np.zeros(4)), np.linspace(0, 1, 4),
-                          lim).result()
-        assert order == (["fitness", "poses"] if poses_taken else ["poses", "fitness"])
-        assert check.hull_flags == 3 and check.ok
+    def poses():
+        order.append("poses")
+        return np.array([0.0, 1.0]), PoseChecks.zeros(2), 3
+
+    check = PathCheck(poses, Part(), np.linspace(0, 1, 4), Limits(0.01, 0.001)).result()
+    assert order == ["poses", "fitness"]
+    assert check.hull_flags == 3 and check.ok

@@ -122,23 +122,35 @@ def test_proving_clear_changes_no_figure_of_a_link(verifier):
     assert c1.gouge.max() > 0          # the start is in the material, and that is seen
 
 
-def test_confirm_adds_the_goto_samples_and_the_face(verifier):
-    """confirm() merges the poses at the GOTO parameters (and their midpoints) into the
-    check and lowers the material left where the whole face passes lower; on a plane
+def test_the_goto_samples_join_the_check_between_samples(verifier):
+    """With ``goto_tolerance`` the poses at the GOTO parameters and their midpoints join
+    the check between samples: every uniform sample, GOTO and midpoint is checked (each
+    with the same figures as alone), the sweeps run between consecutive ones of the
+    union, and the material left is lowered where the whole face passes lower; on a plane
     with the rim at height z both measure z."""
     from camkit.motion.linear import machine_samples
+    from camkit.verify.motion_check import sample_parameters
 
     z = 0.002
+    for lead in (LEAD, np.linspace(2.0, 14.0, 6)):  # straight: GOTOs at the knots; turning
+        motion, curve, w = straight_motion(verifier, z, lead)
+        plain = verifier.verify_motion(motion, curve, w, 8)
+        both = verifier.verify_motion(motion, curve, w, 8, goto_tolerance=1e-8)
+        gotos = machine_samples(motion, R, 1e-8)
+        for xs in (gotos, 0.5 * (gotos[1:] + gotos[:-1]), sample_parameters(motion.knots, 8)):
+            assert np.isin(xs, both.x).all()
+        assert np.all(np.diff(both.x) >= 0)
+        _, alone, _ = verifier.check_poses(motion.matrices, gotos, between=False)
+        at = np.searchsorted(both.x, gotos)
+        np.testing.assert_array_equal(both.checks.gouge[at], alone.gouge)
+        np.testing.assert_array_equal(both.checks.collision[at], alone.collision)
+        assert np.all(both.fit_h <= plain.fit_h + 1e-15)
+    # the turning motion's GOTOs are denser than its samples
+    assert len(np.setdiff1d(gotos, sample_parameters(motion.knots, 8))) > len(gotos) // 2
     motion, curve, w = straight_motion(verifier, z)
-    check = verifier.verify_motion(motion, curve, w, 8)
-    conf = verifier.confirm(motion, curve, check, 1e-4)
-    gotos = machine_samples(motion, R, 1e-4)
-    assert len(conf.x) >= len(check.x) + 2 * len(gotos) - 1
-    assert np.isin(gotos, conf.x).all() and np.all(np.diff(conf.x) >= 0)
-    assert conf.ok and conf.max_gouge == 0.0
-    assert conf.max_deviation == pytest.approx(z, abs=1e-9)
-    assert np.all(conf.fit_h <= check.fit_h + 1e-15)
-    # a lowered motion fails its confirmation the same way its check fails
+    both = verifier.verify_motion(motion, curve, w, 8, goto_tolerance=1e-5)
+    assert both.ok and both.max_gouge == 0.0
+    assert both.max_deviation == pytest.approx(z, abs=1e-9)
+    # a lowered motion fails the same way with the GOTOs as without
     low, curve, w = straight_motion(verifier, -0.003)
-    bad = verifier.verify_motion(low, curve, w, 8)
-    assert not verifier.confirm(low, curve, bad, 1e-4).ok
+    assert not verifier.verify_motion(low, curve, w, 8, goto_tolerance=1e-5).ok

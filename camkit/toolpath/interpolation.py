@@ -54,13 +54,14 @@ class RationalInterpolation:
     ----------
     end_condition : str
         One of :data:`camkit.options.END_CONDITIONS`.
-    confirm_tolerance : float
-        ``> 0``: a passing motion is confirmed at its GOTO samples for this interpolation
-        tolerance (:meth:`Verifier.confirm`).
+    goto_tolerance : float
+        ``> 0``: a motion whose samples pass is also checked at its GOTO parameters for
+        this interpolation tolerance and their midpoints, the sweeps between samples run
+        on the union of both sets (``goto_tolerance`` of :meth:`Verifier.verify_motion`).
     """
 
     end_condition: str = OPERATION_DEFAULTS["end_condition"]
-    confirm_tolerance: float = 0.0
+    goto_tolerance: float = 0.0
 
     def build(self, cls: PassCLs, radius: float) -> RationalMotion:
         """The C2 cubic motion, knots by chord plus ``radius`` times the rotation angle;
@@ -73,12 +74,9 @@ class RationalInterpolation:
                samples_per_segment: int, ahead: Callable | None = None) -> MotionCheck:
         """The motion's checks (:meth:`Verifier.verify_motion`, which calls ``ahead(path,
         check)`` once its samples pass: a certificate and the GOTO path's checks begun
-        beside the checks between them) and,
-        where they pass, the confirmation at the GOTO samples (:meth:`Verifier.confirm`)."""
-        check = verifier.verify_motion(path, curve, cls.w, samples_per_segment, ahead=ahead)
-        if check.ok and self.confirm_tolerance > 0:
-            check = verifier.confirm(path, curve, check, self.confirm_tolerance)
-        return check
+        beside the checks between them), at its GOTO parameters too (``goto_tolerance``)."""
+        return verifier.verify_motion(path, curve, cls.w, samples_per_segment, ahead=ahead,
+                                      goto_tolerance=self.goto_tolerance)
 
     def contacts(self, path: RationalMotion, x, cls: PassCLs, radius: float):
         """The motion's CC-curve point ``P(0, t)`` (Eq. 13) and the running parameter at

@@ -246,11 +246,11 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         may return a ``concurrent.futures.Future`` (computed beside the work that follows,
         :meth:`Verifier.certify_in`), which :attr:`PassResult.certificate` then holds for
         the caller to resolve; it is then called as soon as the motion's checks at its
-        samples pass, before those between them and the confirmation at its GOTO samples,
-        and its result ignored if they fail.
+        samples pass, before those between them (and at its GOTO parameters), and its
+        result ignored if they fail.
     ahead : callable, optional
         ``ahead(motion, check)`` as soon as a motion's checks at its samples pass
-        (``check``: theirs), before those between them and its confirmation: work on the
+        (``check``: theirs), before those between them: work on the
         motion that may begin beside them (the pipeline offers the checks of its GOTO
         path to the helper process). It may return what it began, with a ``cancel()``
         method, which is called if the motion then fails its checks (or, with
@@ -309,7 +309,7 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
                      f"tolerance")
         certificate = None
         if begun and not check.ok and isinstance(begun[0], Future):
-            # the checks between samples or the confirmation failed: not the motion to
+            # the checks between samples (or at the GOTOs) failed: not the motion to
             # certify. Its certificate has mostly begun already (the helper was idle) and
             # then runs to its end, its result ignored; a later motion's queues behind it
             begun[0].cancel()

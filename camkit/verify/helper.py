@@ -1,22 +1,21 @@
 """A second process beside a one-pass run: the pass's certificate, halves of its exact
-checks while it has nothing else to do, and whole checks offered to it.
+checks while it has nothing else to do, and numpy-only work offered to it.
 
 A run of one pass plans it in its own process; the machine's other core would idle. A
 :class:`Helper` wraps a one-worker process pool started before any scene is built (so it
 does not inherit the scenes' memory) and does three things for the pass:
 
 - its certificate (:meth:`~camkit.verify.verifier.Verifier.certify_in`), beside the
-  checks of the machine's path that follow it;
+  checks between the motion's samples and of the machine's path that follow it;
 - while idle, the second half of each large batch of exact pose checks and of surface
   points' intrusion tests (:meth:`split`): both are numpy only and need no FCL object, so
   the worker gets the :class:`~camkit.verify.interference.InterferenceChecker` and the
   :class:`~camkit.verify.scene.SurfaceSamples` once and the pose matrices of each batch;
-- work offered to whichever process is free first (:meth:`offer`):
-  the checks of a GOTO path, offered while the motion it samples is still being
-  confirmed, are taken by the worker as soon as the certificate leaves it idle (with a
-  copy of the pass's band, whose FCL objects it builds itself), else done here when they
-  are due (its pose checks and its fitness apart, so that this process takes the one
-  the worker has not when it is free).
+- work offered to whichever process is free first (:meth:`offer`): a GOTO path's
+  fitness, offered as soon as the motion's samples pass, is taken by the worker once the
+  certificate leaves it idle, else done here when it is due. Nothing that needs the FCL
+  scene is offered: the worker would have to build the band's BVHs again (0.1-0.4 s of
+  a pass at the speed cases' tolerances), which cost more than sharing the work saved.
 
 Results do not depend on the split: each pose's figures are computed from that pose
 alone (per-point seeds and Newton iterations, blocks of whole poses; a k-d tree ball and
@@ -128,16 +127,15 @@ class Helper:
             pass
         return False
 
-    def offer(self, fn, *args, here=None) -> Offer:
+    def offer(self, fn, *args) -> Offer:
         """``fn(*args)`` for whichever process is free first: the worker, as soon as it is
         idle (one watcher thread waits for that), or this one, when :meth:`Offer.result`
-        is called before the worker took it (then ``here()`` if given: the same work
-        done with what this process has, e.g. a verifier that may split with the
-        worker). ``fn`` and ``args`` must pickle; the result is the same either way.
+        is called before the worker took it. ``fn`` and ``args`` must pickle; the result
+        is the same either way.
 
         Work the worker has taken runs to its end even if withdrawn (:meth:`Offer.cancel`),
         its result ignored: until then the worker takes nothing else."""
-        offer = Offer(self, fn, args, here)
+        offer = Offer(self, fn, args)
         with self._lock:
             if self.broken:
                 return offer
@@ -230,9 +228,8 @@ class Offer:
     """Work offered by :meth:`Helper.offer`: taken by the worker, or done here when its
     result is due first."""
 
-    def __init__(self, helper: Helper, fn, args, here=None):
+    def __init__(self, helper: Helper, fn, args):
         self.helper, self.fn, self.args = helper, fn, args
-        self.here = here if here is not None else (lambda: fn(*args))
         self._future: Future | None = None
 
     @property
@@ -244,11 +241,11 @@ class Offer:
         """The result: the worker's if it took the work (here again should it have
         failed), else computed here now."""
         if self._claim():
-            return self.here()
+            return self.fn(*self.args)
         try:
             return self._future.result()
         except Exception:  # noqa: BLE001 - the worker failed: here (or the same error)
-            return self.here()
+            return self.fn(*self.args)
 
     def cancel(self):
         """Withdraw the offer if the worker has not taken it (else it runs on, its result

@@ -17,14 +17,14 @@ The same checks run on a poly-line (APT) path through :func:`check_poses` and
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from camkit.motion.linear import interpolate_tip_axis, pose_matrices
+from camkit.motion.linear import interpolate_tip_axis, machine_samples, pose_matrices
 from camkit.verify.fitness import sampled_deviation, swept_deviation
-from camkit.verify.helper import Here
 from camkit.verify.interference import PoseChecks
 
 if TYPE_CHECKING:  # the verifier calls these functions with itself
@@ -32,7 +32,7 @@ if TYPE_CHECKING:  # the verifier calls these functions with itself
 
 __all__ = ["Limits", "MotionCheck", "PolyLine", "PathCheck", "verify_motion", "verify_polyline",
            "begin_polyline", "verify_path", "begin_path",
-           "check_poses", "confirm", "sample_parameters", "REFINE_DEPTH", "FIT_SPACING"]
+           "check_poses", "sample_parameters", "REFINE_DEPTH", "FIT_SPACING"]
 
 #: Bisections of an interval that FCL flags but whose end samples pass.
 REFINE_DEPTH = 2
@@ -257,7 +257,7 @@ def sample_parameters(knots, samples_per_segment):
 
 
 def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
-                  samples_per_segment, ahead=None):
+                  samples_per_segment, ahead=None, goto_tolerance: float = 0.0):
     """Check a rational motion of one pass along its whole length.
 
     In two stages: the pose samples and the fitness first; only a motion that passes
@@ -265,6 +265,18 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
     checks reused. A failing check thus lists what the first stage found (``hull_flags``
     0): the planner mends that first, and the between-samples stage runs on every motion
     it accepts.
+
+    With ``goto_tolerance``, the second stage also holds the motion's GOTO parameters
+    (:func:`~camkit.motion.linear.machine_samples` at that tolerance) and their
+    midpoints: those poses are checked exactly too, and the FCL sweeps run between
+    consecutive parameters of the union of both sets. The GOTOs are dense where the
+    motion turns fast, which is where a sharp dip between the uniform samples would hide,
+    and every interval of the union lies inside an interval of each set, so the sweeps
+    test no longer stretch of the motion than either set alone would (one pass of the
+    between-samples stage instead of one per set). The fitness points are also measured
+    against the whole bottom face at the GOTO poses
+    (:func:`~camkit.verify.fitness.sampled_deviation`): where the face (type I) passes
+    lower than the rim (type II), the lower one is what is left.
 
     Parameters
     ----------
@@ -281,6 +293,9 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
         ``ahead(motion, check)`` when the first stage passes, before the second, with the
         first stage's check (work that may begin beside it: the certificate and the
         GOTO path's checks, which the between-samples stage rarely undoes).
+    goto_tolerance : float
+        ``> 0``: the interpolation tolerance of the GOTOs the motion is written at
+        (model units); 0: the uniform samples only.
 
     Returns
     -------
@@ -296,7 +311,18 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
         return check
     if ahead is not None:
         ahead(motion, check)
-    x, checks, flags = check_poses(verifier, motion.matrices, x, limits, known=at_samples)
+    if goto_tolerance <= 0:
+        x, checks, flags = check_poses(verifier, motion.matrices, x, limits, known=at_samples)
+        return MotionCheck(x, checks, w, h, fx, flags, limits)
+    gotos = machine_samples(motion, verifier.cutter.radius, goto_tolerance)
+    new = np.setdiff1d(np.concatenate([gotos, 0.5 * (gotos[1:] + gotos[:-1])]), x)
+    _, at_new, _ = check_poses(verifier, motion.matrices, new, limits, between=False)
+    both = np.concatenate([x, new])
+    order = np.argsort(both, kind="stable")
+    known = PoseChecks.concatenate([at_samples, at_new]).take(order)
+    x, checks, flags = check_poses(verifier, motion.matrices, both[order], limits, known=known)
+    face = sampled_deviation(motion.tip_axis, gotos, verifier.cutter.radius, pts, normals)
+    h = np.where(np.isfinite(face) & ~(h <= face), face, h)
     return MotionCheck(x, checks, w, h, fx, flags, limits)
 
 
@@ -332,14 +358,13 @@ def verify_polyline(verifier: Verifier, tips, axes, curve, limits: Limits,
 
 
 def begin_polyline(verifier: Verifier, tips, axes, curve, limits: Limits, samples_per_move,
-                   fitness_samples, rim_grow=0.0, spins=None,
-                   offer_poses: bool = False) -> PathCheck:
-    """:func:`verify_polyline` begun: its parts offered to the verifier's helper process
-    (the pose checks too with ``offer_poses``), its ``result()`` the check."""
+                   fitness_samples, rim_grow=0.0, spins=None) -> PathCheck:
+    """:func:`verify_polyline` begun: its fitness offered to the verifier's helper
+    process, its ``result()`` the check."""
     path = PolyLine(np.asarray(tips, dtype=float), np.asarray(axes, dtype=float),
                     None if spins is None else np.asarray(spins, dtype=float))
     return begin_path(verifier, path.matrices, tips, curve, limits, samples_per_move,
-                      fitness_samples, rim_grow, path.tip_axis, offer_poses)
+                      fitness_samples, rim_grow, path.tip_axis)
 
 
 @dataclass(frozen=True, eq=False)
@@ -388,8 +413,7 @@ def verify_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, sample
 
 
 def begin_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, samples_per_move,
-               fitness_samples, rim_grow=0.0, tip_axis_at=None,
-               offer_poses: bool = False) -> PathCheck:
+               fitness_samples, rim_grow=0.0, tip_axis_at=None) -> PathCheck:
     """Begin the check of a machine's path of moves between blocks, whatever it
     interpolates.
 
@@ -418,11 +442,10 @@ def begin_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, samples
         ``(k,) -> ((k, 3), (k, 3))``: the tips and unit axes of ``pose_at`` (all the
         fitness needs, cheaper than whole matrices); default: read from ``pose_at``.
         Given, it must pickle (a method of a value such as :class:`PolyLine`): the
-        fitness is then offered to the verifier's helper process, beside the pose checks
-        (:meth:`Verifier.begin`; with ``offer_poses`` those too, :meth:`Verifier.offer`).
-    offer_poses : bool
-        Offer the pose checks to the helper process too (:meth:`Verifier.offer`;
-        ``pose_at`` must then pickle): for a check begun before it is due.
+        fitness is then offered to the verifier's helper process (:meth:`Verifier.begin`),
+        beside the pose checks, which are done here (they need the FCL scene, whose
+        BVHs a worker would have to build again; their batches of exact checks are split
+        with the worker while it is idle).
 
     Returns
     -------
@@ -443,75 +466,31 @@ def begin_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, samples
         def tip_axis_at(si):
             m = pose_at(si)
             return m[..., :3, 3], m[..., :3, 2]
-    # the pose checks (the larger part) offered first, so that the worker takes them first
-    poses = (verifier.offer("check_poses", pose_at, s, limits) if offer_poses
-             else Here(lambda: check_poses(verifier, pose_at, s, limits)))
     fitness = verifier.begin(sampled_deviation, tip_axis_at, dense, radius + rim_grow, pts,
                              normals, here=here)
-    return PathCheck(poses, fitness, w, limits)
+    return PathCheck(lambda: check_poses(verifier, pose_at, s, limits), fitness, w, limits)
 
 
 @dataclass(frozen=True, eq=False)
 class PathCheck:
-    """A machine path's check in two parts (an :class:`~camkit.verify.helper.Offer` or a
-    :class:`~camkit.verify.helper.Here` each), each perhaps begun in the verifier's helper
-    process (:meth:`Verifier.offer`, :meth:`Verifier.begin`): its pose checks
-    (``poses.result()``: ``x, checks, hull_flags`` of :func:`check_poses`) and its
-    fitness (``fitness.result()``: the heights at ``w``)."""
+    """A machine path's check begun: its pose checks (``poses()``: ``x, checks,
+    hull_flags`` of :func:`check_poses`), done here when the result is asked for, and
+    its fitness (``fitness.result()``: the heights at ``w``), an
+    :class:`~camkit.verify.helper.Offer` to the verifier's helper process
+    (:meth:`Verifier.begin`) or a :class:`~camkit.verify.helper.Here`."""
 
-    poses: object
+    poses: Callable
     fitness: object
     w: np.ndarray
     limits: Limits
 
     def result(self) -> MotionCheck:
-        """The path's check. Parts the worker has not taken are done here first, then
-        the worker's waited for."""
-        parts = sorted((self.poses, self.fitness), key=lambda o: o.taken)
-        got = {id(o): o.result() for o in parts}
-        x, checks, flags = got[id(self.poses)]
-        return MotionCheck(x, checks, self.w, got[id(self.fitness)],
+        """The path's check: the pose checks here, then the fitness (the worker's if it
+        took it meanwhile, else done here)."""
+        x, checks, flags = self.poses()
+        return MotionCheck(x, checks, self.w, self.fitness.result(),
                            np.full(len(self.w), np.nan), flags, self.limits)
 
     def cancel(self):
-        """Withdraw both parts where the worker has not taken them."""
-        self.poses.cancel()
+        """Withdraw the fitness where the worker has not taken it."""
         self.fitness.cancel()
-
-
-def confirm(verifier: Verifier, motion, curve, check: MotionCheck, x) -> MotionCheck:
-    """Re-check a passing motion at the parameters it will be written at.
-
-    ``x`` are its GOTO parameters; they and their midpoints are checked, being dense
-    where the motion turns fast, which is where a sharp dip between the uniform samples
-    would hide. The fitness points are also measured against the whole bottom face at
-    the GOTO poses (:func:`~camkit.verify.fitness.sampled_deviation`): where the face
-    (type I) passes lower than the rim (type II), the lower one is what is left. Any
-    failure joins the check, so the planner adds CLs.
-
-    Parameters
-    ----------
-    verifier : Verifier
-    motion : RationalMotion
-    curve : PassCurve
-    check : MotionCheck
-        The motion's passing check.
-    x : (n,) ndarray
-        Increasing GOTO parameters of the motion.
-
-    Returns
-    -------
-    MotionCheck
-        ``check`` with the new pose samples merged in and the fitness heights lowered
-        where the face passes lower.
-    """
-    x = np.sort(np.concatenate([x, 0.5 * (x[1:] + x[:-1])]))
-    x2, c2, flags = check_poses(verifier, motion.matrices, x, check.limits)
-    allx = np.concatenate([check.x, x2])
-    order = np.argsort(allx, kind="stable")
-    merged = PoseChecks.concatenate([check.checks, c2]).take(order)
-    pts, _, _, normals = curve.derivatives(check.fit_w, order=1)
-    face = sampled_deviation(motion.tip_axis, x, verifier.cutter.radius, pts, normals)
-    fit_h = np.where(np.isfinite(face) & ~(check.fit_h <= face), face, check.fit_h)
-    return MotionCheck(allx[order], merged, check.fit_w, fit_h, check.fit_x,
-                       check.hull_flags + flags, check.limits)

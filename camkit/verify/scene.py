@@ -230,7 +230,7 @@ GOUGE_MESH_FRACTION = 0.5
 DISC_REACH = 1.0 / np.cos(np.pi / HULL_CIRCLE_POINTS)
 #: The gouge BVH holds the faces within this many radii of its seeds (points of the disc
 #: centres' paths it has been asked about); the margin beyond DISC_REACH lets later
-#: calls whose discs stay near (the confirmation, the GOTO path: within a small fraction
+#: calls whose discs stay near (the GOTO samples, the GOTO path: within a small fraction
 #: of the gouge limit) use it as built. 1.5 held 25 % more faces in case C (147k against
 #: 118k: 15 MB and 0.15 s more) for no rebuild fewer.
 GOUGE_BVH_REACH = 1.2
@@ -361,15 +361,6 @@ class CollisionScene:
     _samples: SurfaceSamples | None = field(init=False, repr=False, default=None)
     # the k-d tree of the seeds of ``_gouge`` (points of disc-centre paths) and the radius
     _cover: tuple | None = field(init=False, repr=False, default=None)
-
-    def __reduce__(self):
-        """Pickled as its meshes and points only: the FCL objects cannot be pickled, and a
-        process that receives the scene (the helper, :meth:`Verifier.offer`) builds its
-        own on first use. The answers do not depend on which faces beyond the discs'
-        reach a gouge BVH holds, so they are the same there."""
-        return CollisionScene, (self.gouge_vertices, self.gouge_faces, self.clear_vertices,
-                                self.clear_faces, self.gouge_limit, self.surface_points,
-                                self.surface_uv, self.clear_uv, self.clear_tolerance)
 
     def _lazy(self, name, make):
         obj = getattr(self, name)

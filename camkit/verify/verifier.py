@@ -9,9 +9,9 @@ benchmarks use only its methods:
 
 - :meth:`Verifier.check_postures`: postures (lead, tilt) at CC points, exactly;
 - :meth:`Verifier.check_poses`: poses along any path, FCL between samples, exact at them;
-- :meth:`Verifier.verify_motion`: a rational motion of one pass, with its fitness;
+- :meth:`Verifier.verify_motion`: a rational motion of one pass, with its fitness (and
+  at the parameters it is written at, its GOTOs);
 - :meth:`Verifier.verify_polyline`: a machine's GOTO path, with its fitness;
-- :meth:`Verifier.confirm`: a passing motion again at the parameters it is written at;
 - :meth:`Verifier.certify`: a bound over the whole continuous motion, not samples.
 
 It is built by :func:`build_verifier`. Whatever else the cutter must not touch (a
@@ -27,7 +27,6 @@ import numpy as np
 from camkit.cutter import FlatEndCutter
 from camkit.geometry import dualquat as dqm
 from camkit.geometry.surface import Surface
-from camkit.motion.linear import machine_samples
 from camkit.motion.rational_motion import RationalMotion
 from camkit.options import OPERATION_DEFAULTS
 from camkit.toolpath.frames import PassCurve, cutter_poses, local_frames, tool_side_sign
@@ -40,7 +39,7 @@ from camkit.verify.obstacles import Obstacles
 from camkit.verify.scene import CLEARANCE_MESH_FRACTION, CollisionScene
 
 __all__ = ["Verifier", "build_verifier", "pass_points", "Limits", "PASS_REACH",
-           "PASS_BAND_POINTS", "PASS_BAND_SPACING", "OFFER_MAX_FACES"]
+           "PASS_BAND_POINTS", "PASS_BAND_SPACING"]
 
 #: Reach of a pass's gouge mesh around its pass curve, in cutter radii: the bottom disc
 #: (radius 1) tilted by any admissible posture stays well inside it.
@@ -53,12 +52,6 @@ PASS_BAND_POINTS = 400
 PASS_BAND_SPACING = 0.25
 #: Refinements of :func:`pass_points` at most (each halves the too-long intervals).
 PASS_POINTS_MAX_HALVINGS = 30
-#: :meth:`Verifier.offer` gives work to the helper only with at most this many faces of
-#: gouge mesh and obstacles: the helper builds its own BVHs of the copy (about 0.5 kB a
-#: face of the part the discs reach, besides the copy's arrays), which would otherwise add
-#: as much again as this process's scene to the run's memory (case C of bench/speed.py,
-#: 296k faces: the helper's peak 172 MB against 120 MB). A larger scene's work is done here.
-OFFER_MAX_FACES = 2**17
 #: :meth:`Verifier.clear_of_part` grows the cutter by this many times the clearance
 #: mesh's tolerance: twice covers the surface-to-mesh distance (chordal error plus the
 #: offset), the third is slack for the offset's interpolated normals.
@@ -89,8 +82,8 @@ class Verifier:
         A second process for a one-pass run (:mod:`camkit.verify.helper`): it computes
         the certificate beside the work that follows (:meth:`certify_in`) and, while
         idle, half of each large batch of exact checks and intrusion tests
-        (:meth:`exact`, :meth:`intrusion`), a GOTO path's fitness (:meth:`begin`) and
-        whole checks offered to it (:meth:`offer`). None: all here.
+        (:meth:`exact`, :meth:`intrusion`) and a GOTO path's fitness (:meth:`begin`).
+        None: all here.
     """
 
     surface: Surface
@@ -162,23 +155,6 @@ class Verifier:
         if self.helper is None or here:
             return Here(lambda: fn(*args))
         return self.helper.offer(fn, *args)
-
-    def offer(self, method: str, *args):
-        """``getattr(self, method)(*args)`` for whichever process is free first
-        (:meth:`Helper.offer`): an object whose ``result()`` returns it. The worker gets
-        this verifier without its helper, its scene and obstacles building their own FCL
-        objects there (the same answers); done here (when the result is due first, or
-        without a helper) it is this verifier's, which may split its batches with the
-        worker. For a whole check that may begin before it is due: a GOTO path's,
-        offered while the motion it samples is confirmed. A scene and obstacles of more
-        than ``OFFER_MAX_FACES`` faces stay here (memory)."""
-        here = lambda: getattr(self, method)(*args)  # noqa: E731
-        faces = len(self.scene.gouge_faces) + (0 if self.obstacles is None
-                                               else len(self.obstacles.faces))
-        if self.helper is None or faces > OFFER_MAX_FACES:
-            return Here(here)
-        return self.helper.offer(_call_method, replace(self, helper=None), method, args,
-                                 here=here)
 
     def intrusion(self, matrices, shank) -> PoseChecks:
         """How deep the scene's surface points lie inside the cutter at poses
@@ -260,12 +236,13 @@ class Verifier:
 
     def verify_motion(self, motion: RationalMotion, curve: PassCurve, w_knots,
                       samples_per_segment: int, limits: Limits | None = None,
-                      ahead=None) -> MotionCheck:
+                      ahead=None, goto_tolerance: float = 0.0) -> MotionCheck:
         """Check a rational motion of one pass along its whole length
         (:func:`camkit.verify.motion_check.verify_motion`; ``ahead(motion, check)`` once
-        its samples pass)."""
+        its samples pass; with ``goto_tolerance`` also at the parameters it is written at,
+        its GOTOs for that tolerance and their midpoints)."""
         return mc.verify_motion(self, motion, curve, w_knots, limits or self.limits,
-                                samples_per_segment, ahead)
+                                samples_per_segment, ahead, goto_tolerance)
 
     def verify_polyline(self, tips, axes, curve: PassCurve, samples_per_move: int,
                         fitness_samples: int, limits: Limits | None = None,
@@ -278,13 +255,12 @@ class Verifier:
     def begin_polyline(self, tips, axes, curve: PassCurve, samples_per_move: int,
                        fitness_samples: int, limits: Limits | None = None,
                        rim_grow: float = 0.0, spins=None):
-        """:meth:`verify_polyline` begun before it is due: its pose checks and its fitness
-        offered to the :attr:`helper` process apart (:func:`~camkit.verify.motion_check.
-        begin_polyline`); the result's ``result()`` is the check (what the worker has not
-        taken by then is done here)."""
+        """:meth:`verify_polyline` begun before it is due: its fitness offered to the
+        :attr:`helper` process (:func:`~camkit.verify.motion_check.begin_polyline`); the
+        result's ``result()`` is the check (its pose checks done here then, splitting
+        their batches with the worker while it is idle)."""
         return mc.begin_polyline(self, tips, axes, curve, limits or self.limits,
-                                 samples_per_move, fitness_samples, rim_grow, spins,
-                                 offer_poses=True)
+                                 samples_per_move, fitness_samples, rim_grow, spins)
 
     def verify_path(self, pose_at, tips, curve: PassCurve, samples_per_move: int,
                     fitness_samples: int, limits: Limits | None = None,
@@ -320,19 +296,6 @@ class Verifier:
                                                         helper=None), motion, resolution)
         except Exception:  # noqa: BLE001 - a broken pool: here, at once
             return self.certify(motion, resolution)
-
-    def confirm(self, motion: RationalMotion, curve: PassCurve, check: MotionCheck,
-                tolerance: float) -> MotionCheck:
-        """Re-check a passing motion at the parameters it will be written at (its GOTOs,
-        :func:`~camkit.motion.linear.machine_samples` at ``tolerance``, and their
-        midpoints); see :func:`camkit.verify.motion_check.confirm`."""
-        x = machine_samples(motion, self.cutter.radius, tolerance)
-        return mc.confirm(self, motion, curve, check, x)
-
-
-def _call_method(verifier: Verifier, method: str, args):
-    """``getattr(verifier, method)(*args)`` in the worker (:meth:`Verifier.offer`)."""
-    return getattr(verifier, method)(*args)
 
 
 def _certify(verifier: Verifier, motion, resolution):
