@@ -25,6 +25,7 @@ that ``camkit --help`` stays instant; numpy and the pipeline load inside ``run``
 from __future__ import annotations
 
 import argparse
+import gc
 import signal
 import sys
 import tempfile
@@ -283,6 +284,12 @@ def main(argv=None) -> int:
         if argv is not None:  # called as a library: give the caller its handlers back;
             _restore_signals(previous)  # as the program, keep them to the exit (a late
             # stop then finds the run complete instead of killing the process)
+        else:
+            # as the program, everything is written and closed (the helper pool shut
+            # down): the interpreter's cyclic collections at shutdown would only walk
+            # numpy's, scipy's and the run's objects once more, 0.07-0.15 s of the
+            # paper example's 2 s (measured); frozen, they are left to the exit
+            gc.freeze()
     return EXIT_OK  # pragma: no cover
 
 
