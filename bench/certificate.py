@@ -6,8 +6,8 @@ Run by hand::
 
 For each case the pass is planned as ``camkit run`` plans it; then, on its final motion
 and its pass verifier (the band's FCL mesh already built), the sampled verification
-(``RationalInterpolation.verify``: the pose samples, FCL between them, the fitness
-samples and the confirmation at the GOTO parameters) and the certificate
+(``RationalInterpolation.verify``: the pose samples and the fitness samples, then FCL
+between them with the GOTO parameters and their midpoints joined in) and the certificate
 (``Verifier.certify``) are each timed, median of ``--repeat`` runs, alternately. Printed:
 the sampled maximum gouge, the certificate's bounds and the deepest point it measured,
 the pairs of pieces examined, and both times with their ratio.

@@ -129,6 +129,7 @@ def test_the_goto_samples_join_the_check_between_samples(verifier):
     union, and the material left is lowered where the whole face passes lower; on a plane
     with the rim at height z both measure z."""
     from camkit.motion.linear import machine_samples
+    from camkit.verify.fitness import sampled_deviation
     from camkit.verify.motion_check import sample_parameters
 
     z = 0.002
@@ -145,6 +146,12 @@ def test_the_goto_samples_join_the_check_between_samples(verifier):
         np.testing.assert_array_equal(both.checks.gouge[at], alone.gouge)
         np.testing.assert_array_equal(both.checks.collision[at], alone.collision)
         assert np.all(both.fit_h <= plain.fit_h + 1e-15)
+        # the face measured at the GOTOs and their midpoints, as the machine samples them
+        written = np.sort(np.concatenate([gotos, 0.5 * (gotos[1:] + gotos[:-1])]))
+        pts, _, _, normals = curve.derivatives(plain.fit_w, order=1)
+        face = sampled_deviation(motion.tip_axis, written, R, pts, normals)
+        np.testing.assert_array_equal(
+            both.fit_h, np.where(np.isfinite(face) & ~(plain.fit_h <= face), face, plain.fit_h))
     # the turning motion's GOTOs are denser than its samples
     assert len(np.setdiff1d(gotos, sample_parameters(motion.knots, 8))) > len(gotos) // 2
     motion, curve, w = straight_motion(verifier, z)

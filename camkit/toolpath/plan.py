@@ -251,8 +251,8 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
     ahead : callable, optional
         ``ahead(motion, check)`` as soon as a motion's checks at its samples pass
         (``check``: theirs), before those between them: work on the
-        motion that may begin beside them (the pipeline offers the checks of its GOTO
-        path to the helper process). It may return what it began, with a ``cancel()``
+        motion that may begin beside them (the pipeline begins the checks of its GOTO
+        path: their fitness offered to the helper process). It may return what it began, with a ``cancel()``
         method, which is called if the motion then fails its checks (or, with
         ``verification: certified``, its certificate).
 

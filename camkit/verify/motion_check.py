@@ -274,7 +274,7 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
     and every interval of the union lies inside an interval of each set, so the sweeps
     test no longer stretch of the motion than either set alone would (one pass of the
     between-samples stage instead of one per set). The fitness points are also measured
-    against the whole bottom face at the GOTO poses
+    against the whole bottom face at the GOTO poses and their midpoints
     (:func:`~camkit.verify.fitness.sampled_deviation`): where the face (type I) passes
     lower than the rim (type II), the lower one is what is left.
 
@@ -315,13 +315,14 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
         x, checks, flags = check_poses(verifier, motion.matrices, x, limits, known=at_samples)
         return MotionCheck(x, checks, w, h, fx, flags, limits)
     gotos = machine_samples(motion, verifier.cutter.radius, goto_tolerance)
-    new = np.setdiff1d(np.concatenate([gotos, 0.5 * (gotos[1:] + gotos[:-1])]), x)
+    written = np.sort(np.concatenate([gotos, 0.5 * (gotos[1:] + gotos[:-1])]))
+    new = np.setdiff1d(written, x)
     _, at_new, _ = check_poses(verifier, motion.matrices, new, limits, between=False)
     both = np.concatenate([x, new])
     order = np.argsort(both, kind="stable")
     known = PoseChecks.concatenate([at_samples, at_new]).take(order)
     x, checks, flags = check_poses(verifier, motion.matrices, both[order], limits, known=known)
-    face = sampled_deviation(motion.tip_axis, gotos, verifier.cutter.radius, pts, normals)
+    face = sampled_deviation(motion.tip_axis, written, verifier.cutter.radius, pts, normals)
     h = np.where(np.isfinite(face) & ~(h <= face), face, h)
     return MotionCheck(x, checks, w, h, fx, flags, limits)
 
