@@ -63,7 +63,7 @@ from camkit.toolpath.plan import (
     certificate_line,
     plan_pass,
 )
-from camkit.verify.helper import Helper
+from camkit.verify.helper import Helper, Here
 from camkit.verify.motion_check import Limits, MotionCheck
 from camkit.verify.obstacles import load_fixtures, merge_obstacles, patch_obstacles
 from camkit.verify.scene import CLEARANCE_MESH_FRACTION
@@ -524,12 +524,30 @@ def _end_routes(config: PipelineConfig):
     return FINISH_ROUTES if config.operation.stepover is not None else APPROACH_ROUTES
 
 
-def _pass_ends(ctx: RunContext, result: PassResult, tips, axes) -> PassEnds | None:
-    """The pass's checked approach and retract, or None where one has no clear route
-    (:func:`camkit.toolpath.links.plan_links` then reports it, by the pass's place)."""
+def _begin_pass_ends(ctx: RunContext, band: Verifier, result: PassResult, tips, axes):
+    """The pass's checked approach and retract, begun. Once the pass's certificate is
+    done, the helper takes them when it is free (a copy of the run's verifier, which
+    tessellates the moves' bands and builds their BVHs as this process would, the coarse
+    clearance BVH of the whole surface again) while this process checks the GOTO path;
+    while the certificate still runs, or without a helper, they are done here at once,
+    not queued behind it. ``result()``: the :class:`PassEnds`, or None where one has no
+    clear route (:func:`camkit.toolpath.links.plan_links` then reports it, by the pass's
+    place)."""
+    v, clearance, limits, reach = _link_args(ctx)
+    args = (_link_pass(v, result, tips, axes), replace(v, helper=None), clearance, limits,
+            reach, _end_routes(ctx.config))
+    cert = result.certificate
+    if isinstance(cert, Future) and cert.done():
+        return band.begin(_ends_or_none, *args)
+    ends = _ends_or_none(*args)
+    return Here(lambda: ends)
+
+
+def _ends_or_none(link, verifier, clearance, limits, reach, routes) -> PassEnds | None:
+    """:func:`camkit.toolpath.links.pass_ends`, or None where an end has no clear route
+    (module level: the helper process may compute it)."""
     try:
-        return pass_ends(_link_pass(ctx.verifier, result, tips, axes), *_link_args(ctx),
-                         routes=_end_routes(ctx.config))
+        return pass_ends(link, verifier, clearance, limits, reach, routes=routes)
     except InfeasibleError:
         return None
 
@@ -607,23 +625,28 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
     if not (early and early[0][0] is res.motion):  # not begun (no helper, or a poly-line)
         ahead(res.motion, res.check)
     _, x, tips, axes, offer = early[0]
-    ends = _pass_ends(ctx, res, tips, axes)  # meanwhile the helper may measure the GOTO fitness
-    apt_check = offer.result()
-    if not apt_check.ok:
-        _drop_begun(band, early)
-        missed = int(np.count_nonzero(~np.isfinite(apt_check.fit_h)))
-        unreached = f", {missed} design points not reached by the bottom face" if missed else ""
-        raise InfeasibleError(
-            f"pass {curve.label}: the GOTO poly-line a machine follows breaks "
-            f"the tolerances (gouge {apt_check.max_gouge:.3g}, collision "
-            f"{apt_check.max_collision:.3g}, obstacle contact {apt_check.max_obstacle:.3g}, "
-            f"deviation {apt_check.max_deviation:.3g}{unreached}) "
-            f"although the motion's own checks passed; lower gouge_tolerance or report this case")
-    mp = None
-    if ctx.config.output.gcode is not None:
-        mp = machine_pass(ctx.config.machine, ctx.config.output.gcode, res.motion, x, band, curve,
-                          ctx.apt_tol, apt_limits, APT_CHECK_SAMPLES, len(res.check.fit_w) - 1,
-                          label=f"pass {curve.label}")
+    ends = _begin_pass_ends(ctx, band, res, tips, axes)
+    try:
+        apt_check = offer.result()
+        if not apt_check.ok:
+            _drop_begun(band, early)
+            missed = int(np.count_nonzero(~np.isfinite(apt_check.fit_h)))
+            unreached = f", {missed} design points not reached by the bottom face" if missed else ""
+            raise InfeasibleError(
+                f"pass {curve.label}: the GOTO poly-line a machine follows breaks "
+                f"the tolerances (gouge {apt_check.max_gouge:.3g}, collision "
+                f"{apt_check.max_collision:.3g}, obstacle contact {apt_check.max_obstacle:.3g}, "
+                f"deviation {apt_check.max_deviation:.3g}{unreached}) "
+                f"although the motion's own checks passed; lower gouge_tolerance or report this case")
+        mp = None
+        if ctx.config.output.gcode is not None:
+            mp = machine_pass(ctx.config.machine, ctx.config.output.gcode, res.motion, x, band,
+                              curve, ctx.apt_tol, apt_limits, APT_CHECK_SAMPLES,
+                              len(res.check.fit_w) - 1, label=f"pass {curve.label}")
+    except BaseException:
+        ends.cancel()  # not taken by the helper for a piece that fails
+        raise
+    ends = ends.result()
     if isinstance(res.certificate, Future):  # computed by the helper meanwhile
         try:
             cert = res.certificate.result()

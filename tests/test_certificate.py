@@ -354,6 +354,39 @@ def test_the_goto_path_checked_by_the_helper_gives_the_same_run(tmp_path, monkey
     assert taken == [True] and out[0] == out[1]  # its fitness
 
 
+def test_the_pass_ends_checked_by_the_helper_give_the_same_run(tmp_path, monkeypatch):
+    """Once the certificate is done, the pass's approach and retract go to the helper
+    (a copy of the run's verifier, its scene and obstacles pickled without their FCL
+    objects): forced here by waiting for the certificate first, the worker takes them
+    and the run's figures, ends and outputs are those of this process."""
+    from camkit import pipeline as pmod
+    from camkit.verify import helper as hmod
+
+    real_begin = pmod._begin_pass_ends
+    taken = []
+
+    def begin(ctx, band, result, tips, axes):
+        if isinstance(result.certificate, pmod.Future):
+            result.certificate.result()  # the certificate done: the ends are offered
+        out = real_begin(ctx, band, result, tips, axes)
+        taken.append(isinstance(out, hmod.Offer))
+        return out
+
+    monkeypatch.setattr(pmod, "_begin_pass_ends", begin)
+    out = []
+    for workers in (1, 2):
+        cfg = _saddle_config(tmp_path, "sampled")
+        cfg["operation"]["workers"] = workers
+        res = camkit.run(cfg, write=False)
+        passes = json.loads(json.dumps(res.summary["passes"]))
+        passes[0]["certificate"].pop("seconds")
+        ends = res.passes[0].ends
+        out.append((passes, np.concatenate([ends.approach.tips, ends.retract.tips])))
+    assert taken == [False, True]
+    assert out[0][0] == out[1][0]
+    np.testing.assert_array_equal(out[0][1], out[1][1])
+
+
 def test_a_motion_that_fails_between_its_samples_withdraws_its_goto_offer(tmp_path, monkeypatch):
     """The first motion whose samples pass fails between them (forced): the GOTO fitness
     offered for it is withdrawn (the worker never takes it, or its result is ignored),

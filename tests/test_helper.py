@@ -165,6 +165,51 @@ def test_a_polylines_fitness_in_the_worker_is_the_same(verifier):
     _same(both.checks, alone.checks)
 
 
+def _box_obstacle(lo, hi):
+    import trimesh
+
+    from camkit.verify.obstacles import Obstacles
+
+    box = trimesh.creation.box(bounds=[lo, hi])
+    return Obstacles(("box",), np.asarray(box.vertices, float), np.asarray(box.faces),
+                     np.zeros(len(box.faces), int), (True,))
+
+
+@pytest.fixture(scope="module")
+def holder_band():
+    """A pass band of the saddle, the cutter with a holder, a box in reach of the tool."""
+    from camkit.cutter import Holder
+
+    s = surface_from_dict(surfaces.saddle())
+    v = build_verifier(s, FlatEndCutter(R, L, Holder(0.5, 1.0, 0.5)), Limits(0.01, 0.001),
+                       "+normal", _box_obstacle([0.15, 0.0, 1.5], [0.6, 0.4, 2.5]))
+    return v.for_pass(PassCurve(s, "v", 0.4, v.side))
+
+
+def test_a_scene_and_obstacles_pickle_without_fcl_and_answer_the_same(holder_band):
+    """Pickled as their meshes (a pass's approach and retract checked in the helper), the
+    receiving side builds its own BVHs: the same swept, pose and obstacle answers."""
+    import pickle
+
+    v = holder_band
+    m = _poses(v, 60, seed=5)
+    c = v.cutter
+    scene, obst = pickle.loads(pickle.dumps(v.scene)), pickle.loads(pickle.dumps(v.obstacles))
+    assert scene._gouge is None and scene._clear is None and obst._bvh is None
+    grown = pickle.loads(pickle.dumps(v.scene))  # its gouge BVH grown by other segments first
+    grown.swept_bottom_gouges(m[-1:20:-1], m[-2:19:-1], R)
+    for a, b in ((v.scene, scene), (v.scene, scene), (v.scene, grown)):  # fresh, built, grown
+        g0, g1 = a.swept_bottom_gouges(m[:-1], m[1:], R), b.swept_bottom_gouges(m[:-1], m[1:], R)
+        assert g0.any() and not g0.all()
+        np.testing.assert_array_equal(g0, g1)
+        z0 = v.checker.side_z_min
+        np.testing.assert_array_equal(a.swept_shank_hits(m[:-1], m[1:], R, z0, L, c.holder),
+                                      b.swept_shank_hits(m[:-1], m[1:], R, z0, L, c.holder))
+    d0, d1 = v.obstacles.depth(m, c, 0.0)[0], obst.depth(m, c, 0.0)[0]
+    assert d0.max() > 0
+    np.testing.assert_array_equal(d0, d1)
+
+
 def test_an_offer_is_taken_when_the_worker_is_free_or_done_here_when_due(verifier):
     """Offered while the worker is busy: its result asked for at once is computed here
     (and the worker never gets it); asked for later, the worker took it as soon as it

@@ -13,9 +13,11 @@ does not inherit the scenes' memory) and does three things for the pass:
   :class:`~camkit.verify.scene.SurfaceSamples` once and the pose matrices of each batch;
 - work offered to whichever process is free first (:meth:`offer`): a GOTO path's
   fitness, offered as soon as the motion's samples pass, is taken by the worker once the
-  certificate leaves it idle, else done here when it is due. Nothing that needs the FCL
-  scene is offered: the worker would have to build the band's BVHs again (0.1-0.4 s of
-  a pass at the speed cases' tolerances), which cost more than sharing the work saved.
+  certificate leaves it idle, else done here when it is due; the pass's approach and
+  retract, offered once the certificate is done (the worker tessellates their moves'
+  bands as this process would). The GOTO path's pose checks are not offered: the worker
+  would have to build the pass band's BVHs again (0.1-0.4 s at the speed cases'
+  tolerances), which cost more than sharing the work saved.
 
 Results do not depend on the split: each pose's figures are computed from that pose
 alone (per-point seeds and Newton iterations, blocks of whole poses; a k-d tree ball and

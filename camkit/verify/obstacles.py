@@ -134,6 +134,11 @@ class Obstacles:
     _bvh: fcl.CollisionObject | None = field(init=False, repr=False, default=None)
     _solids: list | None = field(init=False, repr=False, default=None)
 
+    def __reduce__(self):
+        """Pickled as its meshes only; the receiving process builds its own FCL objects
+        (as :meth:`CollisionScene.__reduce__`)."""
+        return Obstacles, (self.names, self.vertices, self.faces, self.owner, self.closed)
+
     def _target(self) -> fcl.CollisionObject:
         if self._bvh is None:
             object.__setattr__(self, "_bvh", _bvh(self.vertices, self.faces))

@@ -362,6 +362,15 @@ class CollisionScene:
     # the k-d tree of the seeds of ``_gouge`` (points of disc-centre paths) and the radius
     _cover: tuple | None = field(init=False, repr=False, default=None)
 
+    def __reduce__(self):
+        """Pickled as its meshes and points only: the FCL objects cannot be pickled, and a
+        process that receives the scene (the helper, checking a pass's approach and
+        retract) builds its own on first use. The answers do not depend on which faces
+        beyond the discs' reach a gouge BVH holds, so they are the same there."""
+        return CollisionScene, (self.gouge_vertices, self.gouge_faces, self.clear_vertices,
+                                self.clear_faces, self.gouge_limit, self.surface_points,
+                                self.surface_uv, self.clear_uv, self.clear_tolerance)
+
     def _lazy(self, name, make):
         obj = getattr(self, name)
         if obj is None:
