@@ -629,6 +629,7 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
     try:
         apt_check = offer.result()
         if not apt_check.ok:
+            ends.cancel()  # first, so that a helper given nothing else is not stopped for it
             _drop_begun(band, early)
             missed = int(np.count_nonzero(~np.isfinite(apt_check.fit_h)))
             unreached = f", {missed} design points not reached by the bottom face" if missed else ""

@@ -1,5 +1,5 @@
 """A second process beside a one-pass run: the pass's certificate, halves of its exact
-checks while it has nothing else to do, and numpy-only work offered to it.
+checks while it has nothing else to do, and work offered to it.
 
 A run of one pass plans it in its own process; the machine's other core would idle. A
 :class:`Helper` wraps a one-worker process pool started before any scene is built (so it

@@ -82,8 +82,8 @@ class Verifier:
         A second process for a one-pass run (:mod:`camkit.verify.helper`): it computes
         the certificate beside the work that follows (:meth:`certify_in`) and, while
         idle, half of each large batch of exact checks and intrusion tests
-        (:meth:`exact`, :meth:`intrusion`) and a GOTO path's fitness (:meth:`begin`).
-        None: all here.
+        (:meth:`exact`, :meth:`intrusion`), a GOTO path's fitness and a pass's approach
+        and retract (:meth:`begin`). None: all here.
     """
 
     surface: Surface
@@ -150,8 +150,9 @@ class Verifier:
         """``fn(*args)`` for the :attr:`helper` process to take as soon as it is idle,
         beside what this process does next, else done here when the result is due
         (:meth:`Helper.offer`; with ``here`` or no helper: here, then): an object whose
-        ``result()`` returns it. For numpy-only work whose inputs pickle (a poly-line's
-        fitness)."""
+        ``result()`` returns it. For work whose inputs pickle (a poly-line's fitness; a
+        pass's approach and retract, with a copy of a verifier whose FCL objects the
+        worker builds again)."""
         if self.helper is None or here:
             return Here(lambda: fn(*args))
         return self.helper.offer(fn, *args)
