@@ -306,18 +306,30 @@ def _saddle_config(tmp_path, verification):
             "output": {"dir": str(tmp_path / "out")}}
 
 
+def _with_one_and_two_workers(tmp_path, before=None):
+    """The saddle pass run with one worker and with two (``before(workers)`` first):
+    ``[(passes, result, seconds)]``, the passes as summary.json records them less their
+    certificate's ``seconds``."""
+    out = []
+    for workers in (1, 2):
+        if before is not None:
+            before(workers)
+        cfg = _saddle_config(tmp_path, "sampled")
+        cfg["operation"]["workers"] = workers
+        res = camkit.run(cfg, write=False)
+        passes = json.loads(json.dumps(res.summary["passes"]))
+        out.append((passes, res, passes[0]["certificate"].pop("seconds")))
+    return out
+
+
 def test_a_helper_process_computes_the_same_certificate(tmp_path):
     """With a second worker a one-pass run computes the certificate in a helper process
     (begun before the checks between samples) while it checks the machine's path, and half of the
     larger batches of exact checks before that: the same certificate, figures and outputs
     as in this process."""
     out = []
-    for workers in (1, 2):
-        cfg = _saddle_config(tmp_path, "sampled")
-        cfg["operation"]["workers"] = workers
-        res = camkit.run(cfg, write=False)
-        passes = json.loads(json.dumps(res.summary["passes"]))
-        assert passes[0]["certificate"].pop("seconds") > 0
+    for passes, res, seconds in _with_one_and_two_workers(tmp_path):
+        assert seconds > 0
         out.append((passes, res.passes[0].tips))
     assert out[0][0] == out[1][0] and out[0][0][0]["certificate"]["certified"]
     np.testing.assert_array_equal(out[0][1], out[1][1])
@@ -341,16 +353,11 @@ def test_the_goto_path_checked_by_the_helper_gives_the_same_run(tmp_path, monkey
         taken.append(self._future is not None)
         return real(self)
 
-    out = []
-    for workers in (1, 2):
-        cfg = _saddle_config(tmp_path, "sampled")
-        cfg["operation"]["workers"] = workers
+    def before(workers):
         if workers == 2:
             monkeypatch.setattr(hmod.Offer, "result", result)
-        res = camkit.run(cfg, write=False)
-        passes = json.loads(json.dumps(res.summary["passes"]))
-        passes[0]["certificate"].pop("seconds")
-        out.append(passes)
+
+    out = [passes for passes, _, _ in _with_one_and_two_workers(tmp_path, before)]
     assert taken == [True] and out[0] == out[1]  # its fitness
 
 
@@ -373,15 +380,9 @@ def test_the_pass_ends_checked_by_the_helper_give_the_same_run(tmp_path, monkeyp
         return out
 
     monkeypatch.setattr(pmod, "_begin_pass_ends", begin)
-    out = []
-    for workers in (1, 2):
-        cfg = _saddle_config(tmp_path, "sampled")
-        cfg["operation"]["workers"] = workers
-        res = camkit.run(cfg, write=False)
-        passes = json.loads(json.dumps(res.summary["passes"]))
-        passes[0]["certificate"].pop("seconds")
-        ends = res.passes[0].ends
-        out.append((passes, np.concatenate([ends.approach.tips, ends.retract.tips])))
+    out = [(passes, np.concatenate([res.passes[0].ends.approach.tips,
+                                    res.passes[0].ends.retract.tips]))
+           for passes, res, _ in _with_one_and_two_workers(tmp_path)]
     assert taken == [False, True]
     assert out[0][0] == out[1][0]
     np.testing.assert_array_equal(out[0][1], out[1][1])
@@ -429,14 +430,8 @@ def test_a_motion_that_fails_between_its_samples_withdraws_its_goto_offer(tmp_pa
 
     monkeypatch.setattr(hmod.Helper, "offer", offer)
     monkeypatch.setattr(hmod.Helper, "__init__", init)
-    out = []
-    for workers in (1, 2):
-        state["failed"] = 0
-        cfg = _saddle_config(tmp_path, "sampled")
-        cfg["operation"]["workers"] = workers
-        passes = json.loads(json.dumps(camkit.run(cfg, write=False).summary["passes"]))
-        passes[0]["certificate"].pop("seconds")
-        out.append(passes)
+    out = [passes for passes, _, _ in
+           _with_one_and_two_workers(tmp_path, lambda workers: state.update(failed=0))]
     assert out[0] == out[1] and out[0][0]["n_modifications"] >= 1
     # one per motion whose samples pass; the failed one's withdrawn as it failed, none left
     assert len(offers) >= 2 and not any(listed) and not helpers[0]._offers

@@ -250,11 +250,11 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         result ignored if they fail.
     ahead : callable, optional
         ``ahead(motion, check)`` as soon as a motion's checks at its samples pass
-        (``check``: theirs), before those between them: work on the
-        motion that may begin beside them (the pipeline begins the checks of its GOTO
-        path: their fitness offered to the helper process). It may return what it began, with a ``cancel()``
-        method, which is called if the motion then fails its checks (or, with
-        ``verification: certified``, its certificate).
+        (``check``: theirs), before those between them: work on the motion that may begin
+        beside them (the pipeline begins the checks of its GOTO path: their fitness offered
+        to the helper process). It may return what it began, with a ``cancel()`` method,
+        which is called if the motion then fails its checks (or, with ``verification:
+        certified``, its certificate).
 
     Returns
     -------
