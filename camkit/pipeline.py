@@ -597,7 +597,8 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
         """The motion's GOTOs and their path's checks, begun: its fitness offered to the
         helper (taken once it is idle, beside the motion's checks between samples), its
         pose checks done here when due."""
-        x = machine_samples(motion, band.cutter.radius, ctx.apt_tol)
+        x = (check.goto_x if check.goto_x is not None
+             else machine_samples(motion, band.cutter.radius, ctx.apt_tol))
         tips, axes = motion.tip_axis(x)
         axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
         # the checks' frames turned as the motion's (x to the CC point), where FCL tests first
@@ -627,7 +628,9 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
     _, x, tips, axes, offer = early[0]
     ends = _begin_pass_ends(ctx, band, res, tips, axes)
     try:
-        apt_check = offer.result()
+        # its blocks are the motion's poses at the GOTOs, checked with the motion
+        same = res.check.goto_x is not None and np.array_equal(res.check.goto_x, x)
+        apt_check = offer.result(res.check.goto_checks if same else None)
         if not apt_check.ok:
             ends.cancel()  # first, so that a helper given nothing else is not stopped for it
             _drop_begun(band, early)

@@ -301,7 +301,7 @@ def test_a_path_check_does_its_pose_checks_before_it_waits_for_the_fitness():
             order.append("fitness")
             return np.zeros(4)
 
-    def poses():
+    def poses(at_blocks):
         order.append("poses")
         return np.array([0.0, 1.0]), PoseChecks.zeros(2), 3
 

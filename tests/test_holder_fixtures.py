@@ -325,3 +325,28 @@ def test_a_pass_blocked_by_a_clamp_is_cut_on_either_side_of_it(tmp_path):
                        + [non_cutting_poses(res.out_dir / "toolpath.apt")]):
         assert box_intrusion(tips, axes / np.linalg.norm(axes, axis=1, keepdims=True),
                              R, 2.0, lo, hi) <= 0.0
+
+
+def test_the_goto_path_measures_its_blocks_obstacles_at_its_own_margin(tmp_path):
+    """Given the blocks' checks made with a motion's obstacle margin (the tool grown by
+    0.02, a clamp 0.01 beside the shank: touched), the GOTO path's check measures their
+    obstacle depth again at its own margin (0: clear), as it does checking them itself."""
+    from camkit.motion.linear import machine_samples
+    from camkit.toolpath.frames import PassCurve
+
+    s = plane()
+    fx = load_fixtures([clamp(tmp_path, [-2.0, 0.1 + R + 0.01, 0.5], [2.0, 1.0, 1.5])])
+    v = build_verifier(s, FlatEndCutter(R, 2.0), Limits(0.01, 0.001, obstacle_margin=0.02),
+                       "+normal", fx)
+    motion = tilted_motion(0.0, 0.0)
+    x = machine_samples(motion, R, 1e-5)
+    _, at_blocks, _ = v.check_poses(motion.matrices, x, between=False)
+    assert at_blocks.obstacle.max() == pytest.approx(0.01, abs=1e-6)
+    tips, axes = motion.tip_axis(x)
+    axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
+    curve = PassCurve(s, "v", 0.5, v.side)
+    path_limits = Limits(0.01, 0.001)
+    again = v.begin_polyline(tips, axes, curve, 2, 32, path_limits).result()
+    reused = v.begin_polyline(tips, axes, curve, 2, 32, path_limits).result(at_blocks)
+    assert again.max_obstacle == 0.0 and reused.max_obstacle == 0.0
+    np.testing.assert_allclose(reused.checks.gouge, again.checks.gouge, rtol=0, atol=1e-15)

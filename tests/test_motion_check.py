@@ -161,3 +161,37 @@ def test_the_goto_samples_join_the_check_between_samples(verifier):
     # a lowered motion fails the same way with the GOTOs as without
     low, curve, w = straight_motion(verifier, -0.003)
     assert not verifier.verify_motion(low, curve, w, 8, goto_tolerance=1e-5).ok
+
+
+def test_the_goto_checks_of_a_passing_motion_are_its_samples_only_checks_there(verifier):
+    """A motion whose samples pass carries its GOTOs (as ``machine_samples`` gives them)
+    to ``ahead`` and, with its samples-only checks there, in its result; the GOTO path's
+    check given those for its blocks finds every figure it finds measuring them again."""
+    from camkit.motion.linear import machine_samples
+
+    motion, curve, w = straight_motion(verifier, -0.0006, np.linspace(2.0, 14.0, 6))
+    seen = []
+    band = verifier.for_pass(curve)
+    check = band.verify_motion(motion, curve, w, 8, goto_tolerance=1e-5,
+                               ahead=lambda m, c: seen.append(c.goto_x))
+    gotos = machine_samples(motion, R, 1e-5)
+    np.testing.assert_array_equal(check.goto_x, gotos)
+    np.testing.assert_array_equal(seen[0], gotos)
+    _, alone, _ = band.check_poses(motion.matrices, gotos, between=False)
+    for f in ("gouge", "collision", "obstacle"):
+        np.testing.assert_array_equal(getattr(check.goto_checks, f), getattr(alone, f))
+    assert check.goto_checks.gouge.max() > 0  # the rim dips below the plane
+    tips, axes = motion.tip_axis(gotos)
+    axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
+    spins = motion.matrices(gotos)[:, :3, 0]
+    again = band.begin_polyline(tips, axes, curve, 2, 64, spins=spins).result()
+    reused = band.begin_polyline(tips, axes, curve, 2, 64, spins=spins).result(check.goto_checks)
+    np.testing.assert_array_equal(reused.x, again.x)
+    assert reused.hull_flags == again.hull_flags
+    for f in ("gouge", "collision", "obstacle"):
+        np.testing.assert_allclose(getattr(reused.checks, f), getattr(again.checks, f),
+                                   rtol=0, atol=1e-15)
+    # a motion whose samples fail carries none; nor does one checked without GOTOs
+    low, curve, w = straight_motion(verifier, -0.003)
+    assert band.verify_motion(low, curve, w, 8, goto_tolerance=1e-5).goto_checks is None
+    assert band.verify_motion(motion, curve, w, 8).goto_x is None

@@ -18,7 +18,7 @@ The same checks run on a poly-line (APT) path through :func:`check_poses` and
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -82,6 +82,13 @@ class MotionCheck:
         Swept segments FCL flagged (before the exact checks decided); 0 for a motion whose
         samples failed (:func:`verify_motion` does not look between them then).
     limits : Limits
+    goto_x : (m,) ndarray or None
+        A motion's GOTO parameters (:func:`verify_motion` with ``goto_tolerance``), set
+        once its samples pass; None otherwise.
+    goto_checks : PoseChecks or None
+        The samples-only checks (``between=False`` of :func:`check_poses`) at ``goto_x``,
+        set once the motion was checked there: the GOTO path's checks at its blocks, the
+        same poses (:meth:`PathCheck.result`).
     """
 
     x: np.ndarray
@@ -91,6 +98,8 @@ class MotionCheck:
     fit_x: np.ndarray
     hull_flags: int
     limits: Limits
+    goto_x: np.ndarray | None = None
+    goto_checks: PoseChecks | None = None
 
     @property
     def pose_fails(self):
@@ -276,7 +285,10 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
     between-samples stage instead of one per set). The fitness points are also measured
     against the whole bottom face at the GOTO poses and their midpoints
     (:func:`~camkit.verify.fitness.sampled_deviation`): where the face (type I) passes
-    lower than the rim (type II), the lower one is what is left.
+    lower than the rim (type II), the lower one is what is left. The GOTOs go to ``ahead``
+    with the first stage's check (``goto_x``), and the result carries its samples-only
+    checks there (``goto_checks``): the GOTO path's blocks are these poses
+    (:meth:`PathCheck.result`).
 
     Parameters
     ----------
@@ -309,22 +321,25 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
     check = MotionCheck(x, at_samples, w, h, fx, 0, limits)
     if not check.ok:  # the planner adds CLs for these first; between samples once they pass
         return check
+    gotos = (machine_samples(motion, verifier.cutter.radius, goto_tolerance)
+             if goto_tolerance > 0 else None)
     if ahead is not None:
-        ahead(motion, check)
-    if goto_tolerance <= 0:
+        ahead(motion, replace(check, goto_x=gotos))
+    if gotos is None:
         x, checks, flags = check_poses(verifier, motion.matrices, x, limits, known=at_samples)
         return MotionCheck(x, checks, w, h, fx, flags, limits)
-    gotos = machine_samples(motion, verifier.cutter.radius, goto_tolerance)
     written = np.sort(np.concatenate([gotos, 0.5 * (gotos[1:] + gotos[:-1])]))
     new = np.setdiff1d(written, x)
     _, at_new, _ = check_poses(verifier, motion.matrices, new, limits, between=False)
     both = np.concatenate([x, new])
     order = np.argsort(both, kind="stable")
+    both = both[order]
     known = PoseChecks.concatenate([at_samples, at_new]).take(order)
-    x, checks, flags = check_poses(verifier, motion.matrices, both[order], limits, known=known)
+    at_gotos = known.take(np.searchsorted(both, gotos))  # every GOTO is in both, exactly
+    x, checks, flags = check_poses(verifier, motion.matrices, both, limits, known=known)
     face = sampled_deviation(motion.tip_axis, written, verifier.cutter.radius, pts, normals)
     h = np.where(np.isfinite(face) & ~(h <= face), face, h)
-    return MotionCheck(x, checks, w, h, fx, flags, limits)
+    return MotionCheck(x, checks, w, h, fx, flags, limits, gotos, at_gotos)
 
 
 def verify_polyline(verifier: Verifier, tips, axes, curve, limits: Limits,
@@ -469,12 +484,26 @@ def begin_path(verifier: Verifier, pose_at, tips, curve, limits: Limits, samples
             return m[..., :3, 3], m[..., :3, 2]
     fitness = verifier.begin(sampled_deviation, tip_axis_at, dense, radius + rim_grow, pts,
                              normals, here=here)
-    return PathCheck(lambda: check_poses(verifier, pose_at, s, limits), fitness, w, limits)
+
+    def poses(at_blocks=None):
+        known = None
+        if at_blocks is not None:  # the blocks measured already: the samples between them here
+            blocks = np.arange(0, len(s), samples_per_move)
+            rest = np.setdiff1d(np.arange(len(s)), blocks)
+            if verifier.obstacles is not None:  # at this path's margin
+                depth, _ = verifier.obstacles.depth(pose_at(s[blocks]), verifier.cutter,
+                                                    limits.obstacle_margin)
+                at_blocks = at_blocks.with_obstacle(depth)
+            _, at_rest, _ = check_poses(verifier, pose_at, s[rest], limits, between=False)
+            order = np.argsort(np.concatenate([blocks, rest]))
+            known = PoseChecks.concatenate([at_blocks, at_rest]).take(order)
+        return check_poses(verifier, pose_at, s, limits, known=known)
+    return PathCheck(poses, fitness, w, limits)
 
 
 @dataclass(frozen=True, eq=False)
 class PathCheck:
-    """A machine path's check begun: its pose checks (``poses()``: ``x, checks,
+    """A machine path's check begun: its pose checks (``poses(at_blocks)``: ``x, checks,
     hull_flags`` of :func:`check_poses`), done here when the result is asked for, and
     its fitness (``fitness.result()``: the heights at ``w``), an
     :class:`~camkit.verify.helper.Offer` to the verifier's helper process
@@ -485,10 +514,17 @@ class PathCheck:
     w: np.ndarray
     limits: Limits
 
-    def result(self) -> MotionCheck:
+    def result(self, at_blocks: PoseChecks | None = None) -> MotionCheck:
         """The path's check: the pose checks here, then the fitness (the worker's if it
-        took it meanwhile, else done here)."""
-        x, checks, flags = self.poses()
+        took it meanwhile, else done here).
+
+        ``at_blocks``, optional: the samples-only checks (``between=False`` of
+        :func:`check_poses`) of the path's poses at its blocks, already made, reused
+        (their obstacle depths measured again at this path's margin): the GOTO path's
+        blocks are its motion's poses at the GOTOs (:attr:`MotionCheck.goto_checks`).
+        Its figures are the same as those measured here, up to the rounding in which the
+        two build the same pose."""
+        x, checks, flags = self.poses(at_blocks)
         return MotionCheck(x, checks, self.w, self.fitness.result(),
                            np.full(len(self.w), np.nan), flags, self.limits)
 
