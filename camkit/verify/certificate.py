@@ -102,6 +102,12 @@ NOT_CERTIFIED_SLACK = 1.0
 #: pools set the helper's memory (case C of bench/speed.py: 117 MB peak RSS at 8 against
 #: 172 MB at 16, the same bounds, about 18 % more time off the run's critical path).
 CERT_CHUNK_SEGMENTS = 8
+#: The surface pieces split for one chunk are kept for the next until they hold more
+#: than this many bytes (then the next starts from the roots again): the same bounds
+#: either way. Kept for every chunk, case C of bench/speed.py held 49 MB at its end
+#: (16k pieces; its helper's peak 16 MB higher); with this cap it starts again after
+#: four of its seven chunks, 12-20 MB each. The A and B certificates: 8-10 % faster.
+SURFACE_POOL_MAX_BYTES = 16 * 2**20
 #: Once the deepest point found is within the resolution of the limit (so that it no
 #: longer moves the threshold), the witness search runs every this many levels only.
 PROBE_STRIDE = 4
@@ -405,7 +411,8 @@ def _cutter_halves(pool, todo, axes) -> dict:
 def _surface_halves(pool, todo) -> dict:
     """Arrays of the halves of surface pieces ``todo`` (net and normal net alike), along
     the direction their ``var`` names."""
-    axes = np.argmax(pool.var[todo], axis=1) + 1
+    axes = np.argmax(_halving_measure(pool.nets[todo], pool.normals[todo], pool.thick[todo],
+                                      pool.cos[todo]), axis=1) + 1
     left, right = _group_split(pool.nets[todo], axes, 2)
     nl, nr = _group_split(pool.normals[todo], axes, 2)
     return _surface_arrays(np.concatenate([left, right]), np.concatenate([nl, nr]),
@@ -439,8 +446,9 @@ def _surface_arrays(nets, normals, box, side, domain) -> dict:
     """Surface pieces with what the pair tests need of them, one row per piece:
     ``nets, normals, box``; ``dirs (m, 3, 3)`` (the cone axis and two directions across
     it); ``lo, hi (m, 3)`` (the net's extents along them); ``cos (m,)`` (of the cone's
-    half angle); ``c_eff, s_eff (m,)`` (its cosine and sine with the edge slack); ``var
-    (m, 2)`` (where to halve it); ``root (m,)`` (False: a half of another piece)."""
+    half angle); ``c_eff, s_eff (m,)`` (its cosine and sine with the edge slack); ``thick
+    (m, 2)`` (the net's thickness along the axis across ``u`` and ``v``: where to halve
+    it, :func:`_halving_measure`); ``root (m,)`` (False: a half of another piece)."""
     cart = nets[..., :3] / nets[..., 3:]
     flat = cart.reshape(len(cart), -1, 3)
     axis, cos = _cones(normals, side)
@@ -448,16 +456,7 @@ def _surface_arrays(nets, normals, box, side, domain) -> dict:
     dirs = np.stack([axis, e1, e2], axis=1)
     h = np.matmul(dirs, flat.transpose(0, 2, 1))                           # (m, 3, K)
     ha = h[:, 0].reshape(cart.shape[:3])
-    # where to halve a piece: the direction of the net thickest along the axis, or, for a
-    # flat piece, the longer one (so that it also shrinks off the patch edge)
-    legs = [np.linalg.norm(np.diff(cart, axis=ax), axis=-1).max(axis=(1, 2)) for ax in (1, 2)]
-    thick = [np.ptp(ha, axis=ax).max(axis=1) for ax in (1, 2)]
-    var = np.stack([np.maximum(t, FLAT_FRACTION * g) for t, g in zip(thick, legs, strict=True)], axis=1)
-    # ... but a piece whose normals fan widely (a crease) is halved across the fan
-    unit = normals / np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-300)
-    fan = np.stack([np.linalg.norm(np.diff(unit, axis=ax), axis=-1).max(axis=(1, 2))
-                    for ax in (1, 2)], axis=1)
-    var = np.where((cos < np.cos(np.deg2rad(FAN_SPLIT_DEG)))[:, None], fan, var)
+    thick = np.stack([np.ptp(ha, axis=ax).max(axis=1) for ax in (1, 2)], axis=1)
     # a foot on the patch edge is accepted by the sampled checks with a tangential offset
     # up to EDGE_TANGENTIAL_FRACTION of the distance: pieces on the edge allow it
     (u0, u1), (v0, v1) = domain
@@ -465,8 +464,23 @@ def _surface_arrays(nets, normals, box, side, domain) -> dict:
     slack = np.where(on_edge, 2.0 * EDGE_TANGENTIAL_FRACTION, 0.0)
     return {"nets": nets, "normals": normals, "box": box, "dirs": dirs, "lo": h.min(axis=2),
             "hi": h.max(axis=2), "cos": cos, "c_eff": cos - slack,
-            "s_eff": np.sqrt(np.clip(1.0 - cos ** 2, 0.0, 1.0)) + slack, "var": var,
+            "s_eff": np.sqrt(np.clip(1.0 - cos ** 2, 0.0, 1.0)) + slack, "thick": thick,
             "root": np.zeros(len(nets), bool)}
+
+
+def _halving_measure(nets, normals, thick, cos):
+    """How much halving each surface piece across ``u`` or ``v`` gains: ``(m, 2)``, the
+    larger is the direction to halve it in. The net's thickness along the cone axis, or,
+    for a flat piece, its longer legs (so that it also shrinks off the patch edge); but
+    a piece whose normals fan widely (a crease) is halved across the fan. Computed only
+    for the pieces that are split (about half of those made)."""
+    cart = nets[..., :3] / nets[..., 3:]
+    legs = [np.linalg.norm(np.diff(cart, axis=ax), axis=-1).max(axis=(1, 2)) for ax in (1, 2)]
+    var = np.stack([np.maximum(thick[:, i], FLAT_FRACTION * legs[i]) for i in (0, 1)], axis=1)
+    unit = normals / np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-300)
+    fan = np.stack([np.linalg.norm(np.diff(unit, axis=ax), axis=-1).max(axis=(1, 2))
+                    for ax in (1, 2)], axis=1)
+    return np.where((cos < np.cos(np.deg2rad(FAN_SPLIT_DEG)))[:, None], fan, var)
 
 
 def _surface_pool(surface: Surface, side: float) -> _Pool:
@@ -620,6 +634,11 @@ class _Pool:
         ids = np.arange(self.n, need)
         self.n = need
         return ids
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes the pool's pieces hold."""
+        return sum(v[:self.n].nbytes for v in self.arrays.values()) + 16 * self.n
 
     def fresh(self) -> _Pool:
         """A new pool of this one's root pieces only (no halves), other attributes kept."""
@@ -886,16 +905,21 @@ def certify_motion(motion: RationalMotion, surface: Surface, cutter: FlatEndCutt
     scale = max(float(np.abs(surface.control_points).max()), float(np.abs(tips).max()),
                 cutter.top + cutter.max_radius)
     margin = FP_MARGIN_ULPS * np.finfo(float).eps * scale
-    roots = _surface_pool(surface, side)
+    surf = _surface_pool(surface, side)
     parts = cutter_parts(cutter, z_split)
-    # a few segments at a time, each with fresh pools: the memory is that of a chunk
-    # (the pieces of a whole fine pass ran to some 300 MB), the depths found carry on
+    # a few segments at a time, each with a fresh pool of cutter pieces: the memory is
+    # that of a chunk (the pieces of a whole fine pass ran to some 300 MB), the depths
+    # found carry on. The surface pieces split are kept for the next chunks (a piece's
+    # halves depend on it alone: the same bounds), which meet many of them again (the
+    # coarse levels, the overlap), until they hold SURFACE_POOL_MAX_BYTES
     merged = [None, None]
     for c0 in range(0, len(hseg), CERT_CHUNK_SEGMENTS):
         chunk = slice(c0, c0 + CERT_CHUNK_SEGMENTS)
+        if surf.nbytes > SURFACE_POOL_MAX_BYTES:
+            surf = surf.fresh()
         found0 = [0.0 if m is None else m.found for m in merged]
         budget = [max_pairs - (0 if m is None else m.pairs) for m in merged]
-        got = _bound_parts(motion, hseg[chunk], xseg[chunk], parts, roots.fresh(), distance,
+        got = _bound_parts(motion, hseg[chunk], xseg[chunk], parts, surf, distance,
                            limit, resolution, margin, np.array(budget), found0)
         merged = [b if m is None else _merge(m, b) for m, b in zip(merged, got, strict=True)]
     g, c = merged
