@@ -203,6 +203,28 @@ def test_chunks_give_the_bound_of_one_chunk(paper_run, monkeypatch):
     assert out[5].certified == out[1000].certified
 
 
+def test_the_surface_pieces_kept_between_chunks_change_no_figure(paper_run, monkeypatch):
+    """The surface pieces split for one chunk, kept for the next (however many), give
+    the certificate of pieces split again from the roots for every chunk, bit for bit."""
+    import camkit.verify.certificate as cert
+
+    res, _ = paper_run
+    side = tool_side_sign(res.surface)
+    m = lowered(res.passes[0].result.motion, 0.0003)
+    monkeypatch.setattr(cert, "CERT_CHUNK_SEGMENTS", 5)
+    out, sizes = {}, {}
+    bound_parts = cert._bound_parts
+    for cap in (0, 2**62):
+        seen = sizes[cap] = []
+        monkeypatch.setattr(cert, "SURFACE_POOL_MAX_BYTES", cap)
+        monkeypatch.setattr(cert, "_bound_parts", lambda *a, seen=seen, **k: (
+            seen.append(a[4].n), bound_parts(*a, **k))[1])
+        c = cert.certify_motion(m, res.surface, FlatEndCutter(R, L), side, GOUGE_TOL)
+        out[cap] = {k: v for k, v in c.as_dict().items() if k != "seconds"}
+    assert out[0] == out[2**62]
+    assert sizes[2**62] == sorted(sizes[2**62]) and sizes[2**62][-1] > max(sizes[0])
+
+
 # ------------------------------------------------------------------------ other surfaces
 @pytest.mark.slow
 @pytest.mark.parametrize("make, at", [(surfaces.saddle, 0.3), (surfaces.concave_cylinder, 0.5),
