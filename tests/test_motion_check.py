@@ -195,26 +195,3 @@ def test_the_goto_checks_of_a_passing_motion_are_its_samples_only_checks_there(v
     low, curve, w = straight_motion(verifier, -0.003)
     assert band.verify_motion(low, curve, w, 8, goto_tolerance=1e-5).goto_checks is None
     assert band.verify_motion(motion, curve, w, 8).goto_x is None
-
-
-def test_work_ahead_waits_for_the_poses_at_the_gotos(verifier):
-    """``ahead`` begins work on a motion (its certificate, its GOTO path) once the poses
-    at its samples and at its GOTOs pass: a motion that dips between its samples (here
-    checked at its knots only) into the plane, where its GOTOs fall, begins nothing and
-    fails; the same motion level with the plane begins once and passes."""
-    from camkit.geometry import dualquat as dqm
-    from camkit.motion.rational_motion import RationalMotion
-
-    curve = PassCurve(verifier.surface, "v", 0.5, verifier.side)
-    band = verifier.for_pass(curve)
-    q = np.array([1.0, 0.0, 0.0, 0.0])
-    for dip, expect in ((0.0, True), (-0.01, False)):
-        heights = [0.0, dip, dip, 0.0]
-        ctrl = np.stack([dqm.dq_from_rotation_translation(q, np.array([1.0 - R, y, z]))
-                         for y, z in zip(np.linspace(0.5, 1.5, 4), heights, strict=True)])
-        motion = RationalMotion(np.array([0.0, 1.0]), ctrl[None])
-        seen = []
-        check = band.verify_motion(motion, curve, np.array([0.25, 0.75]), 1,
-                                   ahead=lambda m, c, seen=seen: seen.append(c), goto_tolerance=1e-4)
-        assert check.ok == expect and len(seen) == int(expect)
-        assert check.max_gouge == pytest.approx(0.0 if expect else 0.0075, abs=1e-3)

@@ -246,15 +246,15 @@ def plan_pass(curve: PassCurve, verifier: Verifier, settings: PassSettings,
         may return a ``concurrent.futures.Future`` (computed beside the work that follows,
         :meth:`Verifier.certify_in`), which :attr:`PassResult.certificate` then holds for
         the caller to resolve; it is then called as soon as the motion's checks at its
-        samples (and at its GOTO parameters) pass, before those between them, and its
+        samples pass, before those between them (and at its GOTO parameters), and its
         result ignored if they fail.
     ahead : callable, optional
-        ``ahead(motion, check)`` as soon as a motion's checks at its samples (and at its
-        GOTO parameters) pass (``check``: theirs), before those between them: work on the
-        motion that may begin beside them (the pipeline begins the checks of its GOTO
-        path: their fitness offered to the helper process). It may return what it began,
-        with a ``cancel()`` method, which is called if the motion then fails its checks
-        (or, with ``verification: certified``, its certificate).
+        ``ahead(motion, check)`` as soon as a motion's checks at its samples pass
+        (``check``: theirs), before those between them: work on the motion that may begin
+        beside them (the pipeline begins the checks of its GOTO path: their fitness offered
+        to the helper process). It may return what it began, with a ``cancel()`` method,
+        which is called if the motion then fails its checks (or, with ``verification:
+        certified``, its certificate).
 
     Returns
     -------

@@ -304,9 +304,7 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
     ahead : callable, optional
         ``ahead(motion, check)`` when the first stage passes, before the second, with the
         first stage's check (work that may begin beside it: the certificate and the
-        GOTO path's checks, which the between-samples stage rarely undoes); with
-        ``goto_tolerance``, once the poses at the GOTOs and their midpoints pass too (not
-        called where they fail).
+        GOTO path's checks, which the between-samples stage rarely undoes).
     goto_tolerance : float
         ``> 0``: the interpolation tolerance of the GOTOs the motion is written at
         (model units); 0: the uniform samples only.
@@ -323,19 +321,16 @@ def verify_motion(verifier: Verifier, motion, curve, w_knots, limits: Limits,
     check = MotionCheck(x, at_samples, w, h, fx, 0, limits)
     if not check.ok:  # the planner adds CLs for these first; between samples once they pass
         return check
-    if goto_tolerance <= 0:
-        if ahead is not None:
-            ahead(motion, check)
+    gotos = (machine_samples(motion, verifier.cutter.radius, goto_tolerance)
+             if goto_tolerance > 0 else None)
+    if ahead is not None:
+        ahead(motion, replace(check, goto_x=gotos))
+    if gotos is None:
         x, checks, flags = check_poses(verifier, motion.matrices, x, limits, known=at_samples)
         return MotionCheck(x, checks, w, h, fx, flags, limits)
-    gotos = machine_samples(motion, verifier.cutter.radius, goto_tolerance)
     written = np.sort(np.concatenate([gotos, 0.5 * (gotos[1:] + gotos[:-1])]))
     new = np.setdiff1d(written, x)
-    # these poses first, so that their batch is still split with an idle helper (ahead
-    # gives it the certificate); a motion they fail begins nothing
     _, at_new, _ = check_poses(verifier, motion.matrices, new, limits, between=False)
-    if ahead is not None and not _pose_fails(at_new, limits).any():
-        ahead(motion, replace(check, goto_x=gotos))
     both = np.concatenate([x, new])
     order = np.argsort(both, kind="stable")
     both = both[order]
