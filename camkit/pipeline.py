@@ -632,8 +632,6 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
         same = res.check.goto_x is not None and np.array_equal(res.check.goto_x, x)
         apt_check = offer.result(res.check.goto_checks if same else None)
         if not apt_check.ok:
-            ends.cancel()  # first, so that a helper given nothing else is not stopped for it
-            _drop_begun(band, early)
             missed = int(np.count_nonzero(~np.isfinite(apt_check.fit_h)))
             unreached = f", {missed} design points not reached by the bottom face" if missed else ""
             raise InfeasibleError(
@@ -647,8 +645,9 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
             mp = machine_pass(ctx.config.machine, ctx.config.output.gcode, res.motion, x, band,
                               curve, ctx.apt_tol, apt_limits, APT_CHECK_SAMPLES,
                               len(res.check.fit_w) - 1, label=f"pass {curve.label}")
-    except BaseException:
-        ends.cancel()  # not taken by the helper for a piece that fails
+    except BaseException:  # the GOTO path's check or the machine's program fails
+        ends.cancel()  # first, so that a helper given nothing else is not stopped for it
+        _drop_begun(band, early)  # nor waited for with this piece's certificate
         raise
     ends = ends.result()
     if isinstance(res.certificate, Future):  # computed by the helper meanwhile

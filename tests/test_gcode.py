@@ -282,6 +282,39 @@ def test_linuxcnc_reads_it(run):
     assert left.max() <= cfg["operation"]["tolerance"] + RS274_ROUNDING
 
 
+def test_a_pass_the_machine_cannot_reach_does_not_wait_for_its_certificate(tmp_path, monkeypatch):
+    """Skipped because its program is out of the machine's reach, a one-pass run's pass
+    withdraws what it began: the helper, still certifying it (here slowed to a minute),
+    is stopped at once rather than waited for; the run then reports that nothing could
+    be machined."""
+    import time
+
+    import camkit.verify.certificate as cert
+    from camkit.errors import InfeasibleError
+    from camkit.verify import helper as hmod
+
+    real, stopped = cert.certify_motion, []
+
+    def slow(*args, **kwargs):  # in the helper's worker (forked after this patch)
+        time.sleep(60.0)
+        return real(*args, **kwargs)
+
+    real_abandon = hmod.Helper.abandon
+
+    def abandon(self):
+        stopped.append(self.idle())
+        real_abandon(self)
+
+    monkeypatch.setattr(cert, "certify_motion", slow)
+    monkeypatch.setattr(hmod.Helper, "abandon", abandon)
+    cfg = _config(tmp_path, "paper-xyzac-linuxcnc")
+    cfg["machine"]["limits"] = {"a": [-5, 20]}     # the paper pass needs A up to 60 deg
+    cfg["operation"].update(on_infeasible="skip", workers=2)
+    with pytest.raises(InfeasibleError, match="no pass could be machined safely"):
+        camkit.run(cfg, write=False)
+    assert stopped[:1] == [False]   # stopped while busy with the pass's certificate
+
+
 def test_unreachable_pass_is_an_error_and_nothing_is_written(tmp_path):
     """A pass that no branch reaches within the machine's limits: a one-line error that
     names the axis, a non-zero exit, no output directory."""
