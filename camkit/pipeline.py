@@ -645,8 +645,10 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
             mp = machine_pass(ctx.config.machine, ctx.config.output.gcode, res.motion, x, band,
                               curve, ctx.apt_tol, apt_limits, APT_CHECK_SAMPLES,
                               len(res.check.fit_w) - 1, label=f"pass {curve.label}")
-    except BaseException:  # the GOTO path's check or the machine's program fails
-        ends.cancel()  # first, so that a helper given nothing else is not stopped for it
+    except BaseException as e:  # the GOTO path's check or the machine's program fails
+        # the ends first, so that a helper given nothing else is not stopped for them:
+        # withdrawn, or, taken (they are once the certificate is done), waited for
+        ends.cancel(wait=isinstance(e, Exception))
         _drop_begun(band, early)  # nor waited for with this piece's certificate
         raise
     ends = ends.result()

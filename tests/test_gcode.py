@@ -315,6 +315,45 @@ def test_a_pass_the_machine_cannot_reach_does_not_wait_for_its_certificate(tmp_p
     assert stopped[:1] == [False]   # stopped while busy with the pass's certificate
 
 
+def test_a_failed_program_waits_for_its_taken_ends_and_keeps_the_helper(tmp_path, monkeypatch):
+    """The pass's certificate done, its approach and retract are taken by the helper
+    (here slowed by 2 s); the program then out of reach, the run waits for them and
+    keeps the helper (idle again: nothing of the piece's left) for what follows."""
+    import time
+    from concurrent.futures import Future
+
+    import camkit.pipeline as pipeline
+    from camkit.errors import InfeasibleError
+    from camkit.verify import helper as hmod
+
+    real_ends, real_begin, stopped = pipeline.pass_ends, pipeline._begin_pass_ends, []
+
+    def slow_ends(*args, **kwargs):  # in the helper's worker (forked after this patch)
+        time.sleep(2.0)
+        return real_ends(*args, **kwargs)
+
+    def begin_after_certificate(ctx, band, result, tips, axes):
+        if isinstance(result.certificate, Future):
+            result.certificate.result()  # done: the ends are offered to the helper
+        return real_begin(ctx, band, result, tips, axes)
+
+    real_abandon = hmod.Helper.abandon
+
+    def abandon(self):
+        stopped.append(self.idle())
+        real_abandon(self)
+
+    monkeypatch.setattr(pipeline, "pass_ends", slow_ends)
+    monkeypatch.setattr(pipeline, "_begin_pass_ends", begin_after_certificate)
+    monkeypatch.setattr(hmod.Helper, "abandon", abandon)
+    cfg = _config(tmp_path, "paper-xyzac-linuxcnc")
+    cfg["machine"]["limits"] = {"a": [-5, 20]}
+    cfg["operation"].update(on_infeasible="skip", workers=2)
+    with pytest.raises(InfeasibleError, match="no pass could be machined safely"):
+        camkit.run(cfg, write=False)
+    assert stopped == []
+
+
 def test_unreachable_pass_is_an_error_and_nothing_is_written(tmp_path):
     """A pass that no branch reaches within the machine's limits: a one-line error that
     names the axis, a non-zero exit, no output directory."""

@@ -36,7 +36,8 @@ import itertools
 import os
 import signal
 import threading
-from concurrent.futures import Executor, Future, wait
+from concurrent.futures import Executor, Future
+from concurrent.futures import wait as wait_futures
 from concurrent.futures.process import BrokenProcessPool
 
 __all__ = ["Helper", "Offer", "Here", "SPLIT_MIN_POSES", "SPLIT_SHARE"]
@@ -157,7 +158,7 @@ class Helper:
                     self._watcher = None
                     return
                 pending = list(self._pending)
-            wait(pending)
+            wait_futures(pending)
             self.idle()
 
     def abandon(self):
@@ -249,10 +250,12 @@ class Offer:
         except Exception:  # noqa: BLE001 - the worker failed: here (or the same error)
             return self.fn(*self.args)
 
-    def cancel(self):
+    def cancel(self, wait: bool = False):
         """Withdraw the offer if the worker has not taken it (else it runs on, its result
-        ignored)."""
-        self._claim()
+        ignored; with ``wait``, this returns once it has ended, so that the helper is idle
+        again unless it has other work)."""
+        if not self._claim() and wait:
+            wait_futures([self._future])
 
     def _claim(self) -> bool:
         """Take the offer back from the helper: whether the worker had not taken it."""
@@ -283,5 +286,5 @@ class Here:
     def result(self):
         return self.work()
 
-    def cancel(self):
+    def cancel(self, wait: bool = False):
         pass
