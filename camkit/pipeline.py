@@ -628,9 +628,9 @@ def _plan_piece(ctx: RunContext, curve: PassCurve, progress, times) -> PassOutco
     _, x, tips, axes, offer = early[0]
     ends = _begin_pass_ends(ctx, band, res, tips, axes)
     try:
-        # its blocks are the motion's poses at the GOTOs, checked with the motion
-        same = res.check.goto_x is not None and np.array_equal(res.check.goto_x, x)
-        apt_check = offer.result(res.check.goto_checks if same else None)
+        # its blocks are the motion's poses at its GOTOs (goto_path took x from the
+        # check), which the motion's check measured (None where it did not)
+        apt_check = offer.result(res.check.goto_checks)
         if not apt_check.ok:
             missed = int(np.count_nonzero(~np.isfinite(apt_check.fit_h)))
             unreached = f", {missed} design points not reached by the bottom face" if missed else ""

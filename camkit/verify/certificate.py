@@ -106,7 +106,8 @@ CERT_CHUNK_SEGMENTS = 8
 #: than this many bytes (then the next starts from the roots again): the same bounds
 #: either way. Kept for every chunk, case C of bench/speed.py held 49 MB at its end
 #: (16k pieces; its helper's peak 16 MB higher); with this cap it starts again after
-#: four of its seven chunks, 12-20 MB each. The A and B certificates: 8-10 % faster.
+#: four of its seven chunks, 12-20 MB each. The A and B certificates: 1.16x and 1.11x
+#: (with the halving measure computed only for pieces split, :func:`_halving_measure`).
 SURFACE_POOL_MAX_BYTES = 16 * 2**20
 #: Once the deepest point found is within the resolution of the limit (so that it no
 #: longer moves the threshold), the witness search runs every this many levels only.
@@ -410,7 +411,7 @@ def _cutter_halves(pool, todo, axes) -> dict:
 
 def _surface_halves(pool, todo) -> dict:
     """Arrays of the halves of surface pieces ``todo`` (net and normal net alike), along
-    the direction their ``var`` names."""
+    the direction :func:`_halving_measure` picks."""
     axes = np.argmax(_halving_measure(pool.nets[todo], pool.normals[todo], pool.thick[todo],
                                       pool.cos[todo]), axis=1) + 1
     left, right = _group_split(pool.nets[todo], axes, 2)
